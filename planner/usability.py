@@ -449,12 +449,10 @@ class UsabilityModel:
         v = values.transpose(2, 3, 0, 1)
         a, b = (1.0 - tr)[:, None, None, None], tr[:, None, None, None]
         c, d = (1.0 - tq)[None, :, None, None], tq[None, :, None, None]
-        red = (
-            a * c * v[ir][:, iq]
-            + a * d * v[ir][:, iq + 1]
-            + b * c * v[ir + 1][:, iq]
-            + b * d * v[ir + 1][:, iq + 1]
-        )
+        # one gather per corner straight to (R, Q, ...): indexing the roll first would copy
+        # the whole table at each roll (~10 MB for the default grid) four times per call
+        r0, r1, q0, q1 = ir[:, None], ir[:, None] + 1, iq[None, :], iq[None, :] + 1
+        red = a * c * v[r0, q0] + a * d * v[r0, q1] + b * c * v[r1, q0] + b * d * v[r1, q1]
         i0, t0 = cls._cell(axes[0], logs)
         i1, t1 = cls._cell(axes[1], second)
         n1 = red.shape[-1]

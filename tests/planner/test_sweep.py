@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 from catalog.errors import InputError, ServiceError
-from planner import sweep
+from planner import sweep, sweep_dask, sweep_eval
 from planner.scanning import Sinusoidal
 
 # ----------------------------------------------------------------------------------------
@@ -313,7 +313,7 @@ def test_unreachable_scheduler_is_a_service_error(tmp_path):
 def test_silent_scheduler_times_out_as_a_service_error(tmp_path, monkeypatch):
     # Something listens but never speaks the Dask protocol: the socket probe passes and
     # distributed's own connect timeout (shortened here) must become a ServiceError.
-    monkeypatch.setattr(sweep, "CONNECT_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(sweep_dask, "CONNECT_TIMEOUT_S", 0.5)
     with socket.socket() as srv:
         srv.bind(("127.0.0.1", 0))
         srv.listen(8)
@@ -790,15 +790,15 @@ def test_all_pairs_at_once_equals_one_pair_at_a_time():
     n_weeks = sweep.n_weeks_for(60.0)
     rhos, reqs = [-1.0, 0.0, 2.0], [4.4, 4.0, 3.7, 3.4, 3.0]
     for model in (usability.get_or_build(inst, usability.quick_settings()), AnalyticModel()):
-        many = sweep._weekly_counts_many(x, model, rhos, reqs, n_weeks)
+        many = sweep_eval._weekly_counts_many(x, model, rhos, reqs, n_weeks)
         for i, r in enumerate(rhos):
             for j, q in enumerate(reqs):
-                one = sweep._weekly_counts(x, model, r, q, n_weeks)
+                one = sweep_eval._weekly_counts(x, model, r, q, n_weeks)
                 for a, b in zip(many, one, strict=True):
                     np.testing.assert_allclose(a[i, j], b, rtol=1e-12, atol=1e-12)
         assert many[2].sum() > 0
         np.testing.assert_allclose(many[0] + many[1], many[2], atol=1e-9)
-    empty = sweep._weekly_counts_many(x.iloc[:0], AnalyticModel(), rhos, reqs, n_weeks)
+    empty = sweep_eval._weekly_counts_many(x.iloc[:0], AnalyticModel(), rhos, reqs, n_weeks)
     assert all(e.shape == (3, 5, n_weeks) and not e.any() for e in empty)
 
 
@@ -819,6 +819,6 @@ def test_all_pairs_non_finite_p_use_is_an_input_error():
         }
     )
     with pytest.raises(InputError, match=r"passage 3 \(snr=40\)"):
-        sweep._weekly_counts_many(x, NanModel(), [0.0, 1.0], [4.4], 3)
-    gal, ext, tot = sweep._weekly_counts_many(x, AnalyticModel(), [0.0], [4.4], 3)
+        sweep_eval._weekly_counts_many(x, NanModel(), [0.0, 1.0], [4.4], 3)
+    gal, ext, tot = sweep_eval._weekly_counts_many(x, AnalyticModel(), [0.0], [4.4], 3)
     assert not ext.any() and np.allclose(gal, tot)

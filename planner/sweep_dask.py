@@ -1,0 +1,288 @@
+"""Running a sweep on Dask: the cluster, its workers' environment, batches of strategies.
+
+A sweep is many short, independent evaluations (~10 ms of CPU each on the default model),
+so the per-task cost of Dask (a few ms of scheduling, messages and bookkeeping in the
+client) would dominate one task per strategy: strategies go out in batches
+(:func:`batch_size`), the reduced catalogue and the usability model are scattered to every
+worker once, and each batch comes back as small arrays (weekly counts), not tables.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import os
+import signal
+import threading
+import uuid
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+
+from catalog.errors import InputError, ServiceError
+
+#: Seconds allowed to reach an existing scheduler before giving up with ServiceError.
+CONNECT_TIMEOUT_S = 5
+
+#: Environment of the local cluster's worker processes (set before they start).  Dask sets
+#: ``MALLOC_TRIM_THRESHOLD_=65536`` for its workers, to hand freed memory back to the
+#: system at once.  Setting any of glibc's malloc thresholds switches off its dynamic mmap
+#: threshold, so every numpy array above 128 KiB is then mapped and unmapped afresh: the
+#: crossing search (many short-lived arrays of a few MiB) page-faults ~25x more and runs
+#: ~2x slower in a worker than in a plain process.  These values are the ones glibc's
+#: dynamic rule converges to in a plain process (mmap threshold at its 32 MiB ceiling, trim
+#: threshold twice that): freed arrays are reused from the heap, and a worker still returns
+#: memory beyond 64 MiB of free heap top.  Workers started by hand for a remote scheduler
+#: should get the same two variables.
+WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": 33554432, "MALLOC_TRIM_THRESHOLD_": 67108864}
+
+
+def connect(scheduler=None, *, n_workers: int | None = None):
+    """A ``(client, cluster)`` pair: a LocalCluster by default, or an existing scheduler.
+
+    Parameters
+    ----------
+    scheduler : None, str or distributed.Client
+        None: a LocalCluster of ``n_workers`` processes (default ``os.cpu_count()``), one
+        thread each, dashboard off. ``"tcp://HOST:PORT"``: connect to that scheduler
+        (``ServiceError`` after :data:`CONNECT_TIMEOUT_S` s when unreachable). A Client:
+        used as is (not closed by the caller's cleanup; ``cluster`` is None).
+
+    Examples
+    --------
+    >>> client, cluster = connect(n_workers=2)  # doctest: +SKIP
+    """
+    from distributed import Client, LocalCluster
+
+    if isinstance(scheduler, Client):
+        return scheduler, None
+    if scheduler is None:
+        n = int(n_workers or os.cpu_count() or 1)
+        if n < 1:
+            raise InputError(f"--workers: expected a positive number of workers, got {n}")
+        # Ctrl-C (or `timeout -s INT`) reaches the whole process group: worker processes
+        # that inherit an ignored SIGINT (Python keeps SIG_IGN across spawn) stay quiet, and
+        # this process saves what finished and closes the cluster cleanly.
+        import dask
+
+        env_cfg = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_ENV.items()}
+        with (
+            _sigint_ignored(),
+            warnings.catch_warnings(),
+            dask.config.set(env_cfg),
+            _environ(WORKER_ENV),
+        ):
+            # the scheduler's HTTP endpoint falls back to a free port when 8787 is taken
+            # (the dashboard itself is off): nothing for the user to act on
+            warnings.filterwarnings("ignore", message="Port .* is already in use")
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+            )
+        return Client(cluster), cluster
+    addr = str(scheduler)
+    _probe_scheduler(addr)
+    # Client's timeout covers the TCP connect but not the handshake: a listener that never
+    # answers (not a Dask scheduler) would hang forever. Connect in a daemon thread and
+    # give up after a bounded wait.
+    box: dict = {}
+
+    def attempt():
+        try:
+            box["client"] = Client(addr, timeout=f"{CONNECT_TIMEOUT_S}s")
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            box["error"] = exc
+
+    worker = threading.Thread(target=attempt, name="pointcal-connect", daemon=True)
+    worker.start()
+    worker.join(2 * CONNECT_TIMEOUT_S + 1)
+    if worker.is_alive():
+        raise _scheduler_error(addr, f"no Dask answer within {2 * CONNECT_TIMEOUT_S + 1} s")
+    exc = box.get("error")
+    if isinstance(exc, OSError | TimeoutError | ValueError):
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise _scheduler_error(addr, f"within {CONNECT_TIMEOUT_S} s: {msg}")
+    if exc is not None:
+        raise exc
+    return box["client"], None
+
+
+def _scheduler_error(addr: str, why: str) -> ServiceError:
+    return ServiceError(
+        f"--scheduler {addr}: Dask scheduler unreachable ({why}); expected a running "
+        "scheduler at tcp://HOST:PORT, or omit --scheduler to use a local cluster"
+    )
+
+
+def _probe_scheduler(addr: str) -> None:
+    """Fail at once when nothing listens at a ``tcp://HOST:PORT`` address.
+
+    ``distributed.Client`` retries a refused connection until its timeout; a plain socket
+    connect says "connection refused" immediately. Other schemes are left to Dask.
+    """
+    import socket
+    from urllib.parse import urlsplit
+
+    if not addr.startswith("tcp://"):
+        return
+    try:
+        parts = urlsplit(addr)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None:
+        raise InputError(f"--scheduler {addr}: expected tcp://HOST:PORT")
+    try:
+        with socket.create_connection((host, port), timeout=CONNECT_TIMEOUT_S):
+            pass
+    except OSError as exc:
+        raise _scheduler_error(addr, exc.strerror or type(exc).__name__) from None
+
+
+@contextlib.contextmanager
+def _environ(values: Mapping):
+    """Set environment variables for the duration (Dask reads its workers' pre-spawn
+    variables from this process's environment first, and an earlier cluster may have
+    left its own there)."""
+    old = {k: os.environ.get(k) for k in values}
+    os.environ.update({k: str(v) for k, v in values.items()})
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
+def _sigint_ignored():
+    """Ignore SIGINT while child processes are started (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _quiet_dask() -> None:
+    """Silence the scheduler's and workers' loggers: after Ctrl-C (or a failure) their
+    connection-closed errors are expected and not the user's business."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def _kill_local_workers(cluster) -> None:
+    """Kill the worker processes of our own LocalCluster (after Ctrl-C)."""
+    for w in list(getattr(cluster, "workers", {}).values()):
+        proc = getattr(getattr(w, "process", None), "process", None)
+        pid = getattr(proc, "pid", None)
+        if pid:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+
+
+#: Tasks per worker a sweep aims at: enough for the last ones to balance the load.
+TASKS_PER_WORKER = 4
+#: Most strategies in one task (a batch's result is held by the client until written).
+MAX_BATCH = 25
+
+
+def batch_size(n_strategies: int, n_workers: int) -> int:
+    """Strategies per task: about :data:`TASKS_PER_WORKER` tasks per worker, at most
+    :data:`MAX_BATCH` strategies each (and one strategy per task for small sweeps).
+
+    Examples
+    --------
+    >>> batch_size(1000, 2), batch_size(8, 2), batch_size(100, 8)
+    (25, 1, 4)
+    """
+    n = max(1, int(n_workers)) * TASKS_PER_WORKER
+    return max(1, min(MAX_BATCH, math.ceil(int(n_strategies) / n)))
+
+
+def n_workers_of(client) -> int:
+    """Worker threads of a connected client (1 when it cannot say)."""
+    try:
+        return max(1, int(sum(client.nthreads().values())))
+    except Exception:  # noqa: BLE001 - only sets the batch size
+        return 1
+
+
+def run_batches(
+    todo: Sequence,
+    data,
+    model,
+    args: tuple,
+    scheduler,
+    n_workers: int | None,
+    save: Callable,
+) -> None:
+    """Evaluate ``todo`` (``[(key, strategy), ...]``) on Dask; ``save(key, result)`` each.
+
+    ``data`` and ``model`` are scattered to every worker once; the strategies go in
+    batches (:func:`batch_size`) to :func:`planner.sweep_eval.evaluate_batch` with
+    ``args``. Results are saved in the client as each batch finishes, so an interrupted
+    sweep keeps every finished strategy.
+    """
+    from distributed import as_completed
+
+    from planner.sweep_eval import evaluate_batch
+
+    client, cluster = connect(scheduler, n_workers=n_workers)
+    own_client = not _is_client(scheduler)
+    try:
+        data_f = client.scatter(data, broadcast=True)
+        model_f = client.scatter(model, broadcast=True)
+        run_id = uuid.uuid4().hex[:8]  # task keys unique even on a shared scheduler
+        size = batch_size(len(todo), n_workers_of(client))
+        batches, futs = {}, []
+        for i in range(0, len(todo), size):
+            batch = list(todo[i : i + size])
+            fut = client.submit(
+                evaluate_batch,
+                data_f,
+                [s for _, s in batch],
+                model_f,
+                *args,
+                key=f"pointcal-sweep-{run_id}-{i // size}",
+                pure=False,
+            )
+            batches[fut.key] = [k for k, _ in batch]
+            futs.append(fut)
+        pending = as_completed(futs)
+        del futs  # as_completed now holds the only references: results freed once saved
+        for fut in pending:
+            results = fut.result()  # a worker's PointcalError is re-raised here as such
+            for key, res in zip(batches.pop(fut.key), results, strict=True):
+                save(key, res)
+            fut.release()
+    except BaseException as exc:
+        _quiet_dask()
+        if isinstance(exc, KeyboardInterrupt) and cluster is not None:
+            _kill_local_workers(cluster)  # Ctrl-C: stop now, not after their tasks finish
+        raise
+    finally:
+        with contextlib.suppress(Exception):
+            if own_client:
+                client.close(timeout=3)
+        with contextlib.suppress(Exception):
+            if cluster is not None:
+                cluster.close(timeout=3)
+
+
+def _is_client(obj) -> bool:
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover
+        return False
+    return isinstance(obj, Client)
