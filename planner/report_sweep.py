@@ -59,61 +59,166 @@ def heat_limits(sweep_df: pd.DataFrame, value: str) -> tuple[float, float]:
     return 0.0, top if top > 0 else 1.0
 
 
-def _fig_heat_pair(sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float) -> bytes:
-    """Heat maps over (phase, amplitude) of weekly min and mean, one column per n."""
-    import matplotlib.pyplot as plt
+def _canvas_png(fig) -> bytes:
+    """PNG of what the figure's Agg canvas holds now (no new drawing)."""
+    import io
 
-    periods = np.unique(sl["periods"].to_numpy(float))
-    metrics = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
-    fig, axes = plt.subplots(
-        2, len(periods), figsize=(4.2 * len(periods) + 1.2, 6.4), squeeze=False
-    )
-    for row, (value, label) in enumerate(metrics):
-        vmin, vmax = lims[value]
-        im = None
-        for col, n in enumerate(periods):
-            ax = axes[row, col]
-            sub = sl[np.isclose(sl["periods"].to_numpy(float), n)]
-            piv = sub.pivot_table(
-                index="amplitude_deg", columns="phase_deg", values=value, aggfunc="mean"
-            )
-            a = piv.index.to_numpy(float)
-            p = piv.columns.to_numpy(float)
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).save(buf, format="png")
+    return buf.getvalue()
+
+
+class _HeatFigure:
+    """The heat-map figure of :func:`_fig_heat_pair`, laid out once and redrawn per pair.
+
+    Every (rho, requirement) pair of a sweep has the same grid of strategies, so the axes,
+    ticks, labels and colour bars (most of matplotlib's cost) are built for the first pair
+    only; the next pairs change the images, the cell values and the titles.
+    """
+
+    METRICS = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
+
+    def __init__(self):
+        self.fig = None
+        self.signature = None
+
+    def close(self) -> None:
+        import matplotlib.pyplot as plt
+
+        if self.fig is not None:
+            plt.close(self.fig)
+        self.fig, self.signature = None, None
+
+    def render(self, sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float):
+        periods = np.unique(sl["periods"].to_numpy(float))
+        grids = {}
+        for row, (value, _) in enumerate(self.METRICS):
+            for col, n in enumerate(periods):
+                sub = sl[np.isclose(sl["periods"].to_numpy(float), n)]
+                grids[row, col] = sub.pivot_table(
+                    index="amplitude_deg", columns="phase_deg", values=value, aggfunc="mean"
+                )
+        signature = (
+            tuple(periods),
+            tuple((tuple(g.index), tuple(g.columns)) for g in grids.values()),
+            tuple(tuple(lims[v]) for v, _ in self.METRICS),
+        )
+        if signature != self.signature:
+            self.close()
+            self._build(periods, grids, lims)
+            self.signature = signature
+        fig = self.fig
+        # the static parts (axes, ticks, labels, colour bars) from the first drawing; only
+        # the images, the cell values and the title are drawn again
+        fig.canvas.restore_region(self.background)
+        for (row, col), piv in grids.items():
             z = piv.to_numpy(float)
-            im = ax.imshow(
-                z,
-                origin="lower",
-                aspect="auto",
-                cmap="viridis",
-                interpolation="nearest",
-                vmin=vmin,
-                vmax=vmax,
-            )
-            if z.size <= 160:  # small grids: print the value in each cell
-                mid = 0.5 * (vmin + vmax)
-                for (i, j), v in np.ndenumerate(z):
-                    if np.isfinite(v):
-                        ax.text(
-                            j,
-                            i,
-                            f"{v:.3g}",
-                            ha="center",
-                            va="center",
-                            fontsize=6 if z.shape[1] > 8 else 7,
-                            color="white" if v < mid else "black",
+            im = self.images[row, col]
+            im.set_data(z)
+            ax = im.axes
+            ax.draw_artist(im)
+            for sp in ax.spines.values():
+                ax.draw_artist(sp)
+            vmin, vmax = lims[self.METRICS[row][0]]
+            mid = 0.5 * (vmin + vmax)
+            for (i, j), t in self.cells[row, col].items():
+                v = z[i, j]
+                t.set_text(f"{v:.3g}" if np.isfinite(v) else "")
+                t.set_color("white" if v < mid else "black")
+                ax.draw_artist(t)
+        self.title.set_text(f"rho = {rho:g} deg, requirement {req:g} arcmin")
+        fig.draw_artist(self.title)
+        return _canvas_png(fig)
+
+    def _build(self, periods, grids, lims) -> None:
+        import matplotlib.pyplot as plt
+
+        fig, axes = plt.subplots(
+            2,
+            len(periods),
+            figsize=(4.2 * len(periods) + 1.2, 6.4),
+            squeeze=False,
+            layout="constrained",
+        )
+        self.images, self.cells = {}, {}
+        for row, (value, label) in enumerate(self.METRICS):
+            vmin, vmax = lims[value]
+            for col, n in enumerate(periods):
+                ax = axes[row, col]
+                piv = grids[row, col]
+                a = piv.index.to_numpy(float)
+                p = piv.columns.to_numpy(float)
+                z = piv.to_numpy(float)
+                self.images[row, col] = ax.imshow(
+                    z,
+                    origin="lower",
+                    aspect="auto",
+                    cmap="viridis",
+                    interpolation="nearest",
+                    vmin=vmin,
+                    vmax=vmax,
+                )
+                cells = {}
+                if z.size <= 160:  # small grids: print the value in each cell
+                    for i, j in np.ndindex(z.shape):
+                        cells[i, j] = ax.text(
+                            j, i, "", ha="center", va="center", fontsize=6 if z.shape[1] > 8 else 7
                         )
-            ax.set_xticks(range(len(p)))
-            ax.set_xticklabels([f"{v:g}" for v in p], rotation=90 if len(p) > 8 else 0, fontsize=7)
-            ax.set_yticks(range(len(a)))
-            ax.set_yticklabels([f"{v:g}" for v in a], fontsize=7)
-            if row == 1:
-                ax.set_xlabel("phase phi (deg)")
-            if col == 0:
-                ax.set_ylabel(f"{label}\namplitude A (deg)")
-            ax.set_title(f"{label}, n = {n:g} per year", fontsize=9)
-        fig.colorbar(im, ax=list(axes[row]), label="usable calibrators / week", shrink=0.9)
-    fig.suptitle(f"rho = {rho:g} deg, requirement {req:g} arcmin", fontsize=10)
-    return _png(fig)
+                self.cells[row, col] = cells
+                ax.set_xticks(range(len(p)))
+                ax.set_xticklabels(
+                    [f"{v:g}" for v in p], rotation=90 if len(p) > 8 else 0, fontsize=7
+                )
+                ax.set_yticks(range(len(a)))
+                ax.set_yticklabels([f"{v:g}" for v in a], fontsize=7)
+                if row == 1:
+                    ax.set_xlabel("phase phi (deg)")
+                if col == 0:
+                    ax.set_ylabel(f"{label}\namplitude A (deg)")
+                ax.set_title(f"{label}, n = {n:g} per year", fontsize=9)
+            fig.colorbar(
+                self.images[row, 0],
+                ax=list(axes[row]),
+                label="usable calibrators / week",
+                shrink=0.9,
+            )
+        self.title = fig.suptitle("rho = 0 deg, requirement 0 arcmin", fontsize=10)
+        fig.set_dpi(96)
+        # lay out once (a title of the usual size), keep the positions, then draw the
+        # figure without the parts that change: the background of every pair
+        fig.canvas.draw()
+        fig.set_layout_engine("none")
+        for artist in (self.title, *self.images.values()):
+            artist.set_visible(False)
+        for cells in self.cells.values():
+            for t in cells.values():
+                t.set_visible(False)
+        fig.canvas.draw()
+        self.background = fig.canvas.copy_from_bbox(fig.bbox)
+        for artist in (self.title, *self.images.values()):
+            artist.set_visible(True)
+        for cells in self.cells.values():
+            for t in cells.values():
+                t.set_visible(True)
+        self.fig = fig
+
+
+def _fig_heat_pair(
+    sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float, canvas=None
+) -> bytes:
+    """Heat maps over (phase, amplitude) of weekly min and mean, one column per n.
+
+    ``canvas`` (a ``_HeatFigure``) is reused from one call to the next when given.
+    """
+    if canvas is not None:
+        return canvas.render(sl, lims, rho, req)
+    own = _HeatFigure()
+    try:
+        return own.render(sl, lims, rho, req)
+    finally:
+        own.close()
 
 
 def _fig_curves(
@@ -290,24 +395,28 @@ def render_sweep_report(
         order = sorted(
             pairs.tolist(), key=lambda t: not (np.isclose(t[0], rho) and np.isclose(t[1], req))
         )
-        for k, (r, q) in enumerate(order):
-            sub = sweep_df[
-                np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
-                & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
-            ]
-            fig = _figure(
-                _fig_heat_pair(sub, lims, r, q),
-                f"heat maps rho={r:g} requirement={q:g}",
-                f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
-                "(bottom) of the expected usable calibrators, one column per n.",
-            )
-            summary_line = (
-                f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
-                f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
-            )
-            body.append(
-                f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
-            )
+        canvas = _HeatFigure()
+        try:
+            for k, (r, q) in enumerate(order):
+                sub = sweep_df[
+                    np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
+                    & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
+                ]
+                fig = _figure(
+                    _fig_heat_pair(sub, lims, r, q, canvas=canvas),
+                    f"heat maps rho={r:g} requirement={q:g}",
+                    f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
+                    "(bottom) of the expected usable calibrators, one column per n.",
+                )
+                summary_line = (
+                    f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
+                    f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
+                )
+                body.append(
+                    f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
+                )
+        finally:
+            canvas.close()
 
     ranked = distinct_strategies(sl).sort_values(["weekly_min", "weekly_mean"], ascending=False)
     best = ranked.head(n_best)

@@ -357,9 +357,9 @@ def test_sweep_heat_maps_every_pair_zero_based_scale_and_ranking(tmp_path, monke
     seen = []
     real = report_sweep._fig_heat_pair
 
-    def spy(sl, lims, rho, req):
+    def spy(sl, lims, rho, req, canvas=None):
         seen.append((rho, req, dict(lims)))
-        return real(sl, lims, rho, req)
+        return real(sl, lims, rho, req, canvas=canvas)
 
     monkeypatch.setattr(report_sweep, "_fig_heat_pair", spy)
     text = report.write_sweep_report(table, {"sky": "iras"}, weekly, tmp_path / "s.html")
