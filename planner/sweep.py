@@ -75,7 +75,9 @@ from planner.sweep_tables import (
     STAT_COLUMNS,
     WeeklyCurves,
     aggregate,
+    finished_strategies,
     inputs_fingerprint,
+    part_name,
     read_part,
     safe_call,
     summarise_weekly,
@@ -190,15 +192,15 @@ def _checked_lists(rho_deg_list, requirement_list) -> tuple[list[float], list[fl
 def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_weeks) -> dict:
     """``{key: (counts, complete)}`` of the part files a resume keeps (none without one)."""
     manifest_path = parts_dir / "manifest.json"
-    existing = {
-        p.name[: -len(".parquet")]: p
-        for p in parts_dir.glob("*.parquet")
+    existing = [
+        p
+        for p in sorted(parts_dir.glob("*.parquet"))
         if not p.name.startswith(".") and _part_readable(p)
-    }
+    ]
     if not resume:
         for p in parts_dir.glob("*.parquet"):
             p.unlink()
-        existing = {}
+        existing = []
     elif existing:
         old = None
         if manifest_path.exists():
@@ -216,9 +218,9 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
             )
     atomic_write_text(manifest_path, json.dumps(fingerprint, indent=2))
     out = {}
-    for key, p in existing.items():
+    for p in existing:
         try:
-            out[key] = read_part(p, rhos, reqs, n_weeks)
+            out.update(read_part(p, rhos, reqs, n_weeks))
         except (OSError, ValueError, KeyError):
             with contextlib.suppress(OSError):
                 p.unlink()  # not a part of this sweep after all: recomputed
@@ -335,18 +337,22 @@ def run_sweep(
         step(len(reused))
     label_of = {k: strategy_labels(s) for k, s in zip(keys, strategies, strict=True)}
 
-    def save(ck: str, res) -> None:
-        counts, complete = res
-        complete = default_complete if complete is None else complete
-        for key, _ in groups[ck]:
-            write_part(
-                parts_dir / f"{key}.parquet",
-                label_of[key],
-                counts,
-                complete,
-                rho_deg_list,
-                requirement_list,
-            )
+    def save(batch) -> None:
+        """Write one part for a finished batch ``[(canonical key, result), ...]``."""
+        done = []
+        for ck, (counts, complete) in batch:
+            complete = default_complete if complete is None else complete
+            done += [(key, counts, complete) for key, _ in groups[ck]]
+        names = [k for k, _, _ in done]
+        write_part(
+            parts_dir / part_name(names),
+            [label_of[k] for k in names],
+            [c for _, c, _ in done],
+            [m for _, _, m in done],
+            rho_deg_list,
+            requirement_list,
+        )
+        for key, counts, complete in done:
             results[key] = (counts, complete)
             step(1)
 
@@ -359,15 +365,16 @@ def run_sweep(
         # ecliptic and galactic coordinates once, not once per strategy on the workers
         data = (with_coordinates(catalog), instrument) if todo else None
     args = (rho_deg_list, requirement_list, float(mission_days), start, crossings_fn, weekly_fn)
-    t_start = time.perf_counter()
+    t_start, c_start = time.perf_counter(), time.process_time()
     if todo and scheduler == "synchronous":
         for ck, s in todo:
-            save(ck, evaluate_batch(data, [s], model, *args)[0])
+            save([(ck, evaluate_batch(data, [s], model, *args)[0])])
     elif todo:
         run_batches(todo, data, model, args, scheduler, n_workers, save)
     # strategies evaluated (and their parts written) per second of this stage, cluster
     # start included: the rate a user sees
     t_compute = time.perf_counter() - t_start
+    c_compute = time.process_time() - c_start
 
     counts = np.stack([results[k][0] for k in keys])
     complete = np.stack([np.broadcast_to(results[k][1], default_complete.shape) for k in keys])
@@ -408,6 +415,8 @@ def run_sweep(
         "n_reused": len(reused),
         "elapsed_s": round(time.perf_counter() - t0, 3),
         "compute_s": round(t_compute, 3),
+        # CPU of this process in that stage (the workers' is on top, unless synchronous)
+        "compute_client_cpu_s": round(c_compute, 3),
         "strategies_per_s": round(len(missing) / t_compute, 2) if t_compute > 0 else None,
     }
 
@@ -519,9 +528,11 @@ __all__ = [
     "connect",
     "evaluate_batch",
     "evaluate_strategy",
+    "finished_strategies",
     "inputs_fingerprint",
     "load_inputs",
     "n_weeks_for",
+    "part_name",
     "passage_arrays",
     "prepare_sky",
     "read_part",

@@ -227,12 +227,12 @@ def run_batches(
     n_workers: int | None,
     save: Callable,
 ) -> None:
-    """Evaluate ``todo`` (``[(key, strategy), ...]``) on Dask; ``save(key, result)`` each.
+    """Evaluate ``todo`` (``[(key, strategy), ...]``) on Dask; ``save(batch)`` each batch.
 
     ``data`` and ``model`` are scattered to every worker once; the strategies go in
     batches (:func:`batch_size`) to :func:`planner.sweep_eval.evaluate_batch` with
-    ``args``. Results are saved in the client as each batch finishes, so an interrupted
-    sweep keeps every finished strategy.
+    ``args``. ``save`` gets ``[(key, result), ...]`` in the client as each batch finishes,
+    so an interrupted sweep keeps every finished batch.
     """
     from distributed import as_completed
 
@@ -263,8 +263,7 @@ def run_batches(
         del futs  # as_completed now holds the only references: results freed once saved
         for fut in pending:
             results = fut.result()  # a worker's PointcalError is re-raised here as such
-            for key, res in zip(batches.pop(fut.key), results, strict=True):
-                save(key, res)
+            save(list(zip(batches.pop(fut.key), results, strict=True)))
             fut.release()
     except BaseException as exc:
         _quiet_dask()

@@ -4,8 +4,8 @@ Every strategy's result is an array ``(3, R, Q, W)`` (galactic, extragalactic, t
 roll x requirement x week, :mod:`planner.sweep_eval`) and, when its weekly counter said
 so, which weeks are whole. This module turns those arrays into files and tables:
 
-- a part file per strategy (``parts/<key>.parquet``, the strategy's rows of the weekly
-  table, written atomically the moment the result arrives; read back on ``--resume``);
+- part files (``parts/<key>.parquet``, the rows of the weekly table of the strategies of
+  one batch, written atomically the moment the batch comes back; read on ``--resume``);
 - ``sweep_weekly.parquet``: the weekly long table of every strategy;
 - ``sweep.parquet``: one row per strategy x rho x requirement (:data:`STAT_COLUMNS`),
   computed on the stacked arrays at once (:func:`summary_table`), the same numbers as
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -61,50 +62,78 @@ def _complete_of(complete, default: np.ndarray, shape: tuple) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 # part files
 # --------------------------------------------------------------------------------------
-def write_part(path, labels: Mapping, counts: np.ndarray, complete: np.ndarray, rhos, reqs):
-    """Write one strategy's weekly rows (its labels broadcast) to ``path``, atomically."""
+def part_name(keys: Sequence[str]) -> str:
+    """File name of the part holding strategies ``keys`` (one: ``<key>.parquet``)."""
+    if len(keys) == 1:
+        return f"{keys[0]}.parquet"
+    return f"{keys[0]}__and-{len(keys) - 1}-more.parquet"
+
+
+def write_part(path, labels: Sequence[Mapping], counts, complete, rhos, reqs) -> None:
+    """Write the weekly rows of strategies ``labels`` (one dict each) to ``path``,
+    atomically: ``counts[i]`` is strategy ``i``'s ``(3, R, Q, W)``, ``complete[i]`` its
+    ``(R, Q, W)``. One file per batch of strategies: a part write costs ~1 ms whatever
+    its size, the client's main cost per strategy when written one by one."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    _, n_r, n_q, n_weeks = counts.shape
-    n = n_r * n_q * n_weeks
-    cols = {k: pa.repeat(pa.scalar(v), n) for k, v in labels.items()}
-    cols.update({k: pa.array(v) for k, v in _grid_columns(1, rhos, reqs, n_weeks).items()})
-    cols["complete"] = pa.array(np.asarray(complete, bool).reshape(-1))
-    for i, c in enumerate(WEEKLY_COLUMNS):
-        cols[c] = pa.array(np.ascontiguousarray(counts[i]).reshape(-1))
+    counts = np.stack([np.asarray(c, float) for c in counts])
+    complete = np.stack([np.broadcast_to(c, counts.shape[2:]) for c in complete])
+    frame = pd.DataFrame(list(labels))
+    table = weekly_frame(frame, counts, complete, rhos, reqs)
     with atomic_path(path) as tmp:
-        pq.write_table(pa.table(cols), tmp)
+        pq.write_table(pa.Table.from_pandas(table, preserve_index=False), tmp)
 
 
-def read_part(path, rhos, reqs, n_weeks: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(counts (3, R, Q, W), complete (R, Q, W))`` of a part file.
+def read_part(path, rhos, reqs, n_weeks: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{strategy_key: (counts (3, R, Q, W), complete (R, Q, W))}`` of a part file.
 
     Raises
     ------
     ValueError
-        The part does not hold exactly the rows of ``rhos x reqs x weeks``.
+        A strategy of the part does not hold exactly the rows of ``rhos x reqs x weeks``.
     """
-    df = pd.read_parquet(
-        path, columns=["rho_deg", "requirement_arcmin", "week", "complete", *WEEKLY_COLUMNS]
-    )
-    i_r = pd.Index(np.asarray(rhos, float)).get_indexer(df["rho_deg"].to_numpy(float))
-    i_q = pd.Index(np.asarray(reqs, float)).get_indexer(df["requirement_arcmin"].to_numpy(float))
-    wk = df["week"].to_numpy(np.int64)
+    cols = ["strategy_key", "rho_deg", "requirement_arcmin", "week", "complete"]
+    df = pd.read_parquet(path, columns=[*cols, *WEEKLY_COLUMNS])
     n_r, n_q = len(rhos), len(reqs)
-    if len(df) != n_r * n_q * n_weeks or (i_r < 0).any() or (i_q < 0).any():
-        raise ValueError(f"{path}: not the rows of this sweep")
-    if wk.min() < 0 or wk.max() >= n_weeks:
-        raise ValueError(f"{path}: weeks outside 0..{n_weeks - 1}")
-    flat = (i_r * n_q + i_q) * n_weeks + wk
-    if np.unique(flat).size != flat.size:
-        raise ValueError(f"{path}: duplicated rows")
-    counts = np.zeros((3, n_r * n_q * n_weeks))
-    complete = np.zeros(n_r * n_q * n_weeks, bool)
-    for i, c in enumerate(WEEKLY_COLUMNS):
-        counts[i, flat] = df[c].to_numpy(float)
-    complete[flat] = df["complete"].to_numpy(bool)
-    return counts.reshape(3, n_r, n_q, n_weeks), complete.reshape(n_r, n_q, n_weeks)
+    n = n_r * n_q * n_weeks
+    out = {}
+    for key, sub in df.groupby("strategy_key", sort=False):
+        i_r = pd.Index(np.asarray(rhos, float)).get_indexer(sub["rho_deg"].to_numpy(float))
+        i_q = pd.Index(np.asarray(reqs, float)).get_indexer(
+            sub["requirement_arcmin"].to_numpy(float)
+        )
+        wk = sub["week"].to_numpy(np.int64)
+        if len(sub) != n or (i_r < 0).any() or (i_q < 0).any():
+            raise ValueError(f"{path}: {key}: not the rows of this sweep")
+        if wk.min() < 0 or wk.max() >= n_weeks:
+            raise ValueError(f"{path}: {key}: weeks outside 0..{n_weeks - 1}")
+        flat = (i_r * n_q + i_q) * n_weeks + wk
+        if np.unique(flat).size != flat.size:
+            raise ValueError(f"{path}: {key}: duplicated rows")
+        counts = np.zeros((3, n))
+        complete = np.zeros(n, bool)
+        for i, c in enumerate(WEEKLY_COLUMNS):
+            counts[i, flat] = sub[c].to_numpy(float)
+        complete[flat] = sub["complete"].to_numpy(bool)
+        out[str(key)] = (counts.reshape(3, n_r, n_q, n_weeks), complete.reshape(n_r, n_q, n_weeks))
+    return out
+
+
+def finished_strategies(parts_dir) -> int:
+    """How many strategies the readable part files in ``parts_dir`` hold."""
+    import pyarrow.parquet as pq
+
+    keys = set()
+    for p in sorted(Path(parts_dir).glob("*.parquet")) if Path(parts_dir).is_dir() else []:
+        if p.name.startswith("."):
+            continue
+        try:
+            col = pq.read_table(p, columns=["strategy_key"]).column("strategy_key")
+        except Exception:  # noqa: BLE001 - an unreadable part holds nothing finished
+            continue
+        keys.update(col.unique().to_pylist())
+    return len(keys)
 
 
 # --------------------------------------------------------------------------------------

@@ -157,7 +157,9 @@ def add_sweep(plan_app: typer.Typer) -> None:
             # A PointcalError, not the KeyboardInterrupt itself: the CLI root then prints
             # this one line and exits 130 (typer would turn Ctrl-C into exit status 0).
             parts = out / "parts"
-            n = len(list(parts.glob("*.parquet"))) if parts.is_dir() else 0
+            from planner.sweep import finished_strategies
+
+            n = finished_strategies(parts)
             raise SweepInterrupted(
                 f"sweep interrupted: {n} finished strategies are saved in {parts}; run the "
                 "same command with --resume to continue"

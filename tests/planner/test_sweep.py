@@ -350,6 +350,38 @@ def test_local_cluster_two_workers(tmp_path, monkeypatch):
     )
 
 
+def test_batches_of_strategies_one_part_each_and_resume(tmp_path, monkeypatch):
+    # one worker, 8 strategies: batches of 2 (4 tasks per worker), one part file per batch
+    calls = tmp_path / "calls"
+    calls.mkdir()
+    monkeypatch.setenv(CALLS_ENV, str(calls))
+    assert sweep.batch_size(8, 1) == 2
+    progress = []
+    res = run(
+        tmp_path,
+        scheduler=None,
+        n_workers=1,
+        report=False,
+        progress=lambda d, t: progress.append(d),
+    )
+    parts = sorted((tmp_path / "out" / "parts").glob("*.parquet"))
+    assert len(parts) == 4 and all("__and-1-more" in p.name for p in parts)
+    assert sweep.finished_strategies(tmp_path / "out" / "parts") == 8
+    assert progress == list(range(1, 9))
+    ref = run(tmp_path / "sync", scheduler="synchronous", report=False)
+    key = ["strategy_key", "rho_deg", "requirement_arcmin"]
+    pd.testing.assert_frame_equal(
+        res.table.sort_values(key).reset_index(drop=True),
+        ref.table.sort_values(key).reset_index(drop=True),
+    )
+    # a resume reads every strategy back from the batch parts and computes nothing
+    again = run(tmp_path, scheduler="synchronous", resume=True, report=False)
+    assert again.n_reused == 8 and again.n_computed == 0
+    assert len(list(calls.iterdir())) == 8 + 8  # the two fresh sweeps only
+    pd.testing.assert_frame_equal(again.table, res.table)
+    pd.testing.assert_frame_equal(again.weekly, res.weekly)
+
+
 # ----------------------------------------------------------------------------------------
 # With the real crossing finder and weekly counter (helper G's modules).
 # ----------------------------------------------------------------------------------------
@@ -705,9 +737,18 @@ def test_cli_interrupt_is_one_line_exit_130(cli_inputs, tmp_path, capsys, monkey
     out = tmp_path / "sweep"
 
     def interrupted(*args, **kwargs):
-        # one strategy finished before Ctrl-C
+        # one strategy finished before Ctrl-C; a part cut short by it holds nothing
         (out / "parts").mkdir(parents=True)
-        (out / "parts" / "sinusoidal__amplitude_deg-5__periods-1__phase_deg-0.parquet").touch()
+        s = Sinusoidal(5.0, 1.0, 0.0)
+        sweep.write_part(
+            out / "parts" / sweep.part_name([sweep.strategy_key(s)]),
+            [sweep.strategy_labels(s)],
+            [np.zeros((3, 1, 1, 2))],
+            [np.ones((1, 1, 2), bool)],
+            [0.0],
+            [4.4],
+        )
+        (out / "parts" / "cut-short.parquet").write_bytes(b"PAR1")
         raise KeyboardInterrupt
 
     monkeypatch.setattr(sweep, "run_sweep", interrupted)
@@ -822,3 +863,120 @@ def test_all_pairs_non_finite_p_use_is_an_input_error():
         sweep_eval._weekly_counts_many(x, NanModel(), [0.0, 1.0], [4.4], 3)
     gal, ext, tot = sweep_eval._weekly_counts_many(x, AnalyticModel(), [0.0], [4.4], 3)
     assert not ext.any() and np.allclose(gal, tot)
+
+
+@pytest.mark.parametrize("quick_model", [True, False])
+def test_sweep_weekly_tables_equal_plan_weekly(tmp_path, quick_model):
+    # every swept strategy (ecliptic A = 0, sinusoidal n = 1 and 2, a start date) against
+    # plan_weekly of the same strategy, week by week and class by class
+    from planner import usability
+    from planner.availability import plan_weekly
+    from planner.instrument import Instrument
+
+    inst = Instrument.load("planck-hfi-857")
+    if quick_model:
+        model = usability.get_or_build(inst, usability.quick_settings())
+    else:
+        model = AnalyticModel()  # no evaluate_many: one P_use call per (rho, requirement)
+    cat = small_real_catalog(n=400)
+    if quick_model:
+        cat["s857_jy"] = np.random.default_rng(5).uniform(0.3, 30.0, len(cat))
+    strategies = [
+        Sinusoidal(0.0, 1.0, 0.0),
+        Sinusoidal(5.0, 1.0, 30.0),
+        Sinusoidal(9.0, 2.0, 200.0),
+    ]
+    rhos, reqs = [-1.0, 2.0], [4.4, 3.0]
+    res = sweep.run_sweep(
+        cat,
+        strategies,
+        inst,
+        model,
+        rho_deg_list=rhos,
+        requirement_list=reqs,
+        out_dir=tmp_path,
+        scheduler="synchronous",
+        mission_days=45.0,
+        start="2009-08-13",
+        report=False,
+    )
+    w = res.weekly
+    for s in strategies:
+        for rho in rhos:
+            for req in reqs:
+                plan = plan_weekly(
+                    cat,
+                    s,
+                    inst,
+                    model,
+                    rho_deg=rho,
+                    requirement_arcmin=req,
+                    mission_days=45.0,
+                    start="2009-08-13",
+                )
+                got = w[
+                    (w.strategy_key == sweep.strategy_key(s))
+                    & (w.rho_deg == rho)
+                    & (w.requirement_arcmin == req)
+                ].sort_values("week")
+                assert len(got) == len(plan.weekly) == 7
+                for c in ("galactic", "extragalactic", "total", "complete"):
+                    np.testing.assert_allclose(
+                        got[c].to_numpy(float),
+                        plan.weekly[c].to_numpy(float),
+                        rtol=1e-12,
+                        atol=1e-12,
+                        err_msg=f"{sweep.strategy_key(s)} rho={rho} req={req} {c}",
+                    )
+                assert plan.summary["total"] > 0
+                row = res.table[
+                    (res.table.strategy_key == sweep.strategy_key(s))
+                    & (res.table.rho_deg == rho)
+                    & (res.table.requirement_arcmin == req)
+                ].iloc[0]
+                for k in ("total", "weekly_min", "weekly_max", "weekly_mean"):
+                    assert row[k] == pytest.approx(plan.summary[k], rel=1e-12, abs=1e-12), k
+
+
+def test_lean_path_equals_the_crossings_table_path():
+    # passages reduced to week, source, phase and step give the numbers of the full
+    # crossings table (compute_crossings + the weekly sums) bit for bit
+    from planner import usability
+    from planner.instrument import Instrument
+
+    inst = Instrument.load("planck-hfi-857")
+    model = usability.get_or_build(inst, usability.quick_settings())
+    cat = small_real_catalog(n=500)
+    cat["s857_jy"] = np.random.default_rng(6).uniform(0.3, 30.0, len(cat))
+    cat = sweep.usable_sources(cat, inst, model)
+    sky = sweep.prepare_sky(cat, inst)
+    assert len(sky) == len(cat) and 0 < sky.galactic.sum() < len(sky)
+    rhos, reqs = [-1.0, 0.0, 2.0], [4.4, 3.4]
+    for s in (Sinusoidal(0.0, 1.0, 0.0), Sinusoidal(7.0, 2.0, 40.0), Sinusoidal(2.5, 1.0, 300.0)):
+        lean = sweep.strategy_counts(sky, s, model, rhos, reqs, 60.0, "2010-03-01")
+        table, complete = sweep.table_counts(cat, s, inst, model, rhos, reqs, 60.0, "2010-03-01")
+        assert complete is None and lean.shape == (3, 3, 2, 9) and lean[2].sum() > 0
+        np.testing.assert_array_equal(lean, table)
+        np.testing.assert_allclose(lean[0] + lean[1], lean[2], rtol=1e-12, atol=1e-12)
+
+
+def test_summary_table_equals_summarise_weekly():
+    # the statistics from the stacked arrays against the pandas groupby on the long table,
+    # with a partial last week, a strategy whose weeks are all partial, and low weeks
+    rng = np.random.default_rng(8)
+    rhos, reqs, n_weeks = [0.0, 1.5], [4.4, 3.0, 2.0], 6
+    strategies = sweep.sinusoidal_grid([2.5, 5.0], [1.0], [0.0, 90.0])
+    labels = pd.DataFrame([sweep.strategy_labels(s) for s in strategies])
+    counts = rng.uniform(0, 3, (len(strategies), 3, len(rhos), len(reqs), n_weeks))
+    counts[:, 2] = counts[:, 0] + counts[:, 1]
+    complete = np.ones((len(strategies), len(rhos), len(reqs), n_weeks), bool)
+    complete[..., -1] = False
+    complete[1] = False  # no complete week: statistics over every week
+    fast = sweep.summary_table(labels, counts, complete, rhos, reqs)
+    slow = sweep.summarise_weekly(sweep.weekly_frame(labels, counts, complete, rhos, reqs))
+    assert list(fast.columns) == list(slow.columns)
+    pd.testing.assert_frame_equal(fast, slow, check_exact=False, rtol=1e-12, atol=1e-12)
+    # one value by hand: strategy 1 (all weeks used), rho 1.5, requirement 2
+    tot = counts[1, 2, 1, 2]
+    r = fast.iloc[1 * 6 + 1 * 3 + 2]
+    assert r["weekly_min"] == pytest.approx(tot.min()) and r["weeks_below_one"] == (tot < 1).sum()
