@@ -70,6 +70,24 @@ def _canvas_png(fig) -> bytes:
     return buf.getvalue()
 
 
+def _grid(sub: pd.DataFrame, value: str) -> pd.DataFrame:
+    """``value`` over (amplitude rows, phase columns), the mean where a cell has several
+    rows: ``pivot_table(index="amplitude_deg", columns="phase_deg", values=value)`` for
+    finite values, without its groupby (60 of them per report)."""
+    v = pd.to_numeric(sub[value], errors="coerce").to_numpy(float)
+    a = sub["amplitude_deg"].to_numpy(float)
+    p = sub["phase_deg"].to_numpy(float)
+    ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(p)
+    a_ax, ia = np.unique(a[ok], return_inverse=True)
+    p_ax, ip = np.unique(p[ok], return_inverse=True)
+    cell = ia * p_ax.size + ip
+    total = np.bincount(cell, weights=v[ok], minlength=a_ax.size * p_ax.size)
+    count = np.bincount(cell, minlength=a_ax.size * p_ax.size)
+    with np.errstate(invalid="ignore"):
+        z = (total / count).reshape(a_ax.size, p_ax.size)
+    return pd.DataFrame(z, index=pd.Index(a_ax), columns=pd.Index(p_ax))
+
+
 class _HeatFigure:
     """The heat-map figure of :func:`_fig_heat_pair`, laid out once and redrawn per pair.
 
@@ -97,9 +115,7 @@ class _HeatFigure:
         for row, (value, _) in enumerate(self.METRICS):
             for col, n in enumerate(periods):
                 sub = sl[np.isclose(sl["periods"].to_numpy(float), n)]
-                grids[row, col] = sub.pivot_table(
-                    index="amplitude_deg", columns="phase_deg", values=value, aggfunc="mean"
-                )
+                grids[row, col] = _grid(sub, value)
         signature = (
             tuple(periods),
             tuple((tuple(g.index), tuple(g.columns)) for g in grids.values()),

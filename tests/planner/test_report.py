@@ -390,3 +390,21 @@ def test_identical_ecliptic_strategies_ranked_once(tmp_path):
     assert '<tr><td class="l">1</td><td class="l">ecliptic (sinusoidal A = 0' in best
     n_distinct = len(report_sweep.distinct_strategies(table[table["rho_deg"] == 0.0]))
     assert n_distinct == 18 - 6 + 1 and f"{n_distinct} distinct strategies" in text
+
+
+def test_heat_grid_equals_pivot_table():
+    # the report's own grid of a slice against pandas' pivot_table (mean of duplicates)
+    rng = np.random.default_rng(2)
+    df = pd.DataFrame(
+        {
+            "amplitude_deg": rng.choice([0.0, 2.5, 5.0], 40),
+            "phase_deg": rng.choice([0.0, 90.0, 180.0, 270.0], 40),
+            "weekly_min": rng.uniform(0, 9, 40),
+        }
+    )
+    ref = df.pivot_table(
+        index="amplitude_deg", columns="phase_deg", values="weekly_min", aggfunc="mean"
+    )
+    got = report_sweep._grid(df, "weekly_min")
+    np.testing.assert_allclose(got.to_numpy(), ref.to_numpy(), rtol=1e-12, equal_nan=True)
+    assert list(got.index) == list(ref.index) and list(got.columns) == list(ref.columns)
