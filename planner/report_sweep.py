@@ -127,7 +127,7 @@ class _HeatFigure:
             self.signature = signature
         fig = self.fig
         # the static parts (axes, ticks, labels, colour bars) from the first drawing; only
-        # the images, the cell values and the title are drawn again
+        # the images (which cover their axes), the cell values and the title are drawn again
         fig.canvas.restore_region(self.background)
         for (row, col), piv in grids.items():
             z = piv.to_numpy(float)
@@ -144,6 +144,7 @@ class _HeatFigure:
                 t.set_text(f"{v:.3g}" if np.isfinite(v) else "")
                 t.set_color("white" if v < mid else "black")
                 ax.draw_artist(t)
+        fig.draw_artist(self.title_band)
         self.title.set_text(f"rho = {rho:g} deg, requirement {req:g} arcmin")
         fig.draw_artist(self.title)
         return _canvas_png(fig)
@@ -202,22 +203,24 @@ class _HeatFigure:
             )
         self.title = fig.suptitle("rho = 0 deg, requirement 0 arcmin", fontsize=10)
         fig.set_dpi(96)
-        # lay out once (a title of the usual size), keep the positions, then draw the
-        # figure without the parts that change: the background of every pair
+        # lay out and draw once (a title of the usual size), then keep the positions; the
+        # images are redrawn whole for every pair, and the title's band (nothing else is
+        # there) is painted over with the figure's colour before the next title
         fig.canvas.draw()
         fig.set_layout_engine("none")
-        for artist in (self.title, *self.images.values()):
-            artist.set_visible(False)
-        for cells in self.cells.values():
-            for t in cells.values():
-                t.set_visible(False)
-        fig.canvas.draw()
+        box = self.title.get_window_extent()
+        inv = fig.transFigure.inverted()
+        (_, y0), (_, y1) = inv.transform([(0, box.y0 - 2), (0, box.y1 + 2)])
+        self.title_band = plt.Rectangle(
+            (0, y0),
+            1,
+            y1 - y0,
+            transform=fig.transFigure,
+            facecolor=fig.get_facecolor(),
+            edgecolor="none",
+            figure=fig,
+        )
         self.background = fig.canvas.copy_from_bbox(fig.bbox)
-        for artist in (self.title, *self.images.values()):
-            artist.set_visible(True)
-        for cells in self.cells.values():
-            for t in cells.values():
-                t.set_visible(True)
         self.fig = fig
 
 
