@@ -35,6 +35,12 @@ class Conf(_config.ConfigNamespace):
         "Seconds to wait when connecting to VizieR (also the reachability probe); an "
         "unreachable service is reported after at most this long.",
     )
+    auto_timeout_s = _config.ConfigItem(
+        3.0,
+        "Seconds ``--sky auto`` waits to connect to VizieR before it falls back to the "
+        "synthetic sky (at most timeout_s); an offline machine should not wait long for a "
+        "fallback it will take anyway. ``--sky iras`` uses timeout_s.",
+    )
     download_read_timeout_s = _config.ConfigItem(
         600.0,
         "Seconds to wait for data once connected: VizieR needs a while to start "

@@ -1103,7 +1103,8 @@ def resolve_inputs(
     seed : int
         Seed of the synthetic sky.
     timeout_s : float
-        VizieR connect timeout.
+        VizieR connect timeout; with ``sky="auto"`` at most ``conf.auto_timeout_s``
+        (3 s by default), so an offline machine falls back quickly.
 
     Returns
     -------
@@ -1140,11 +1141,15 @@ def resolve_inputs(
                 pscz_df = syn_pscz
     else:  # auto
         if psc_df is None:
+            # a short connect timeout: offline, auto falls back instead of waiting
+            auto_s = float(conf.auto_timeout_s)
+            if timeout_s is not None:
+                auto_s = min(auto_s, float(timeout_s))
             try:
                 # the cache first: no network at all when both tables are cached
-                psc_df = download_psc(timeout_s=timeout_s)
+                psc_df = download_psc(timeout_s=auto_s)
                 if pscz_df is None:
-                    pscz_df = download_pscz(timeout_s=timeout_s)
+                    pscz_df = download_pscz(timeout_s=auto_s)
             except ServiceError as exc:
                 syn_psc, syn_pscz = _synthetic(seed)
                 psc_df = syn_psc

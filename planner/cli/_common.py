@@ -192,7 +192,7 @@ def announce_model_build(
         return False
     err_console.print(
         f"building the usability model for {instrument.name} ({channel_label(instrument)}): "
-        f"a simulation of a few minutes on first use, cached in {path} for later runs",
+        f"a simulation of about half a minute on first use, cached in {path} for later runs",
         highlight=False,
         soft_wrap=True,
         emoji=False,

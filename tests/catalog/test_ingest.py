@@ -714,6 +714,28 @@ def test_auto_falls_back_to_synthetic_loudly(vizier, fake_synthetic):
     assert "SYNTHETIC" in w and "NOT real IRAS" in w and "unreachable" in w and "\n" not in w
 
 
+def test_auto_connects_with_the_short_timeout(vizier, fake_synthetic):
+    # offline, auto gives up after conf.auto_timeout_s (not the 10 s of --sky iras)
+    vizier.fail = requests.exceptions.ConnectTimeout("timed out")
+    with conf.set_temp("auto_timeout_s", 1.5):
+        _, _, prov = resolve_inputs("auto", seed=3)
+    assert prov["sky"] == "synthetic" and "unreachable (timeout 1.5 s)" in prov["warning"]
+    assert vizier.calls and all(max(kw["timeout"]) <= 1.5 for _, _, kw in vizier.calls)
+    # an explicit shorter timeout still wins
+    vizier.calls.clear()
+    _, _, prov = resolve_inputs("auto", seed=3, timeout_s=0.5)
+    assert "unreachable (timeout 0.5 s)" in prov["warning"]
+
+
+def test_auto_download_keeps_the_long_read_timeout(vizier, small_counts, fake_synthetic):
+    _, _, prov = resolve_inputs("auto")
+    assert prov["sky"] == "iras"
+    post = vizier.posts()[0][2]["timeout"]
+    assert post[0] == pytest.approx(conf.auto_timeout_s) and post[1] == pytest.approx(
+        conf.download_read_timeout_s
+    )
+
+
 def test_iras_errors_propagate(vizier):
     vizier.fail = requests.exceptions.ConnectionError("down")
     with pytest.raises(ServiceError):
