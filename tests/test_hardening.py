@@ -577,3 +577,30 @@ def test_real_ctrl_c_on_the_console_script(tmp_path):
     lines = [ln for ln in err.strip().splitlines() if ln.startswith("error:")]
     assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err
     assert not out.exists() and not lock.exists()
+
+
+def test_ctrl_c_while_the_cli_imports_exits_130(monkeypatch, capsys):
+    # The console script imports planner.entry, which imports the CLI inside its own
+    # handler: an interrupt during that import is one line and exit code 130.
+    import sys
+    import types
+
+    from catalog.errors import EXIT_INTERRUPTED
+    from planner import entry
+
+    class Interrupting(types.ModuleType):
+        def __getattr__(self, name):
+            raise KeyboardInterrupt
+
+    monkeypatch.setitem(sys.modules, "planner.cli", Interrupting("planner.cli"))
+    assert entry.main() == EXIT_INTERRUPTED == entry.EXIT_INTERRUPTED
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
+
+
+def test_console_script_is_the_light_entry():
+    import tomllib
+    from pathlib import Path
+
+    meta = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
+    assert meta["project"]["scripts"]["pointcal"] == "planner.entry:main"

@@ -1,0 +1,32 @@
+"""The ``pointcal`` console script: imports the CLI, then runs it.
+
+Importing the CLI pulls in numpy, pandas, astropy and typer, which takes a second or two;
+a Ctrl-C in that window would otherwise end in Python's own traceback, before the CLI's
+error handling exists. This module is the smallest thing the console script can import.
+"""
+
+from __future__ import annotations
+
+import sys
+
+EXIT_INTERRUPTED = 130  # the same code as catalog.errors.EXIT_INTERRUPTED, without importing it
+
+
+def main() -> int:
+    """Import and run :func:`planner.cli.main`; a Ctrl-C during the import exits 130.
+
+    Examples
+    --------
+    >>> import sys; sys.argv = ["pointcal", "--help"]  # doctest: +SKIP
+    >>> main()  # doctest: +SKIP
+    """
+    try:
+        from planner.cli import main as cli_main
+    except KeyboardInterrupt:
+        sys.stderr.write("error: interrupted (Ctrl-C) while starting; nothing was written\n")
+        return EXIT_INTERRUPTED
+    return cli_main()
+
+
+if __name__ == "__main__":  # pragma: no cover - python -m planner.entry
+    sys.exit(main())
