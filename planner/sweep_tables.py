@@ -72,8 +72,9 @@ def part_name(keys: Sequence[str]) -> str:
 def write_part(path, labels: Sequence[Mapping], counts, complete, rhos, reqs) -> None:
     """Write the weekly rows of strategies ``labels`` (one dict each) to ``path``,
     atomically: ``counts[i]`` is strategy ``i``'s ``(3, R, Q, W)``, ``complete[i]`` its
-    ``(R, Q, W)``. One file per batch of strategies: a part write costs ~1 ms whatever
-    its size, the client's main cost per strategy when written one by one."""
+    ``(R, Q, W)``. One file per batch of strategies: ~2 ms for one strategy's rows and
+    ~20 ms for 25 strategies', so written one by one the parts were the client's main
+    cost per strategy."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
