@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import html
 import os
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -240,23 +240,6 @@ def _fig_heat_pair(
         own.close()
 
 
-def heat_map_pngs(sweep_df: pd.DataFrame, pairs, lims: Mapping[str, tuple]) -> list[bytes]:
-    """PNG of the heat maps of each ``(rho, requirement)`` of ``pairs``, in that order
-    (one figure laid out once and redrawn per pair)."""
-    canvas = _HeatFigure()
-    out = []
-    try:
-        for r, q in pairs:
-            sub = sweep_df[
-                np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
-                & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
-            ]
-            out.append(_fig_heat_pair(sub, lims, r, q, canvas=canvas))
-    finally:
-        canvas.close()
-    return out
-
-
 def _fig_curves(
     curves: Mapping[str, np.ndarray],
     labels: Mapping[str, str],
@@ -343,7 +326,6 @@ def render_sweep_report(
     rho_deg=None,
     requirement_arcmin=None,
     n_best: int = 5,
-    heat_maps: Callable | None = None,
 ) -> str:
     """HTML text of the sweep report; see :func:`write_sweep_report`."""
     summary = dict(sweep_summary or {})
@@ -432,25 +414,28 @@ def render_sweep_report(
         order = sorted(
             pairs.tolist(), key=lambda t: not (np.isclose(t[0], rho) and np.isclose(t[1], req))
         )
-        pngs = (heat_maps or heat_map_pngs)(sweep_df, order, lims)
-        for k, ((r, q), png) in enumerate(zip(order, pngs, strict=True)):
-            sub = sweep_df[
-                np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
-                & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
-            ]
-            fig = _figure(
-                png,
-                f"heat maps rho={r:g} requirement={q:g}",
-                f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
-                "(bottom) of the expected usable calibrators, one column per n.",
-            )
-            summary_line = (
-                f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
-                f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
-            )
-            body.append(
-                f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
-            )
+        canvas = _HeatFigure()
+        try:
+            for k, (r, q) in enumerate(order):
+                sub = sweep_df[
+                    np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
+                    & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
+                ]
+                fig = _figure(
+                    _fig_heat_pair(sub, lims, r, q, canvas=canvas),
+                    f"heat maps rho={r:g} requirement={q:g}",
+                    f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
+                    "(bottom) of the expected usable calibrators, one column per n.",
+                )
+                summary_line = (
+                    f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
+                    f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
+                )
+                body.append(
+                    f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
+                )
+        finally:
+            canvas.close()
 
     ranked = distinct_strategies(sl).sort_values(["weekly_min", "weekly_mean"], ascending=False)
     best = ranked.head(n_best)
@@ -558,7 +543,6 @@ def write_sweep_report(
     *,
     rho_deg: float | None = None,
     requirement_arcmin: float | None = None,
-    heat_maps: Callable | None = None,
 ) -> Path:
     """Write the self-contained HTML report comparing the strategies of a sweep, atomically.
 
@@ -576,10 +560,6 @@ def write_sweep_report(
         The HTML file.
     rho_deg, requirement_arcmin : float, optional
         The slice shown in the heat maps and rankings (see :func:`choose_slice`).
-    heat_maps : callable, optional
-        ``heat_maps(sweep_df, pairs, lims) -> [png bytes per pair]``, the heat-map figures
-        of the ``(rho, requirement)`` pairs (default :func:`heat_map_pngs`, here; the
-        sweep passes one that shares them among its Dask workers).
 
     Examples
     --------
@@ -591,6 +571,5 @@ def write_sweep_report(
         weekly_curves,
         rho_deg=rho_deg,
         requirement_arcmin=requirement_arcmin,
-        heat_maps=heat_maps,
     )
     return atomic_write_text(path, text)

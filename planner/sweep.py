@@ -382,88 +382,74 @@ def run_sweep(
     if report and todo and scheduler != "synchronous":
         _import_in_background("matplotlib.pyplot", "planner.report")
     t_start, c_start = time.perf_counter(), time.process_time()
-    done: dict = {}
-
-    def finish(client=None) -> None:
-        """Tables, sweep.json and the report (with the cluster still up when there is
-        one: its workers draw the report's heat maps)."""
-        # strategies evaluated (and their parts written) per second of this stage, cluster
-        # start included: the rate a user sees
-        t_compute = time.perf_counter() - t_start
-        c_compute = time.process_time() - c_start
-
-        counts = np.stack([results[k][0] for k in keys])
-        complete = np.stack([np.broadcast_to(results[k][1], default_complete.shape) for k in keys])
-        labels = pd.DataFrame([label_of[k] for k in keys])
-        table = summary_table(labels, counts, complete, rho_deg_list, requirement_list)
-        # the report's heat maps start on the workers (idle by now) while this process
-        # writes the tables
-        heat_maps = _heat_maps_on(client, table) if report and client is not None else None
-        weekly = weekly_frame(labels, counts, complete, rho_deg_list, requirement_list)
-
-        prov = dict(provenance or {})
-        from catalog.provenance import version_info  # noqa: PLC0415
-
-        prov.update(version_info())
-        sky = prov.get("sky") or getattr(catalog, "attrs", {}).get("sky") or "unknown"
-        prov.setdefault("sky", sky)
-        from planner.channels import channel_label
-        from planner.labels import labels as output_labels
-        from planner.labels import sky_label, write_labelled_parquet
-
-        channel = channel_label(instrument) if hasattr(instrument, "noise_jy") else "unknown"
-        prov.setdefault("channel", channel)
-        summary = {
-            "n_strategies": len(strategies),
-            "n_rows": int(len(table)),
-            "rho_deg": rho_deg_list,
-            "requirement_arcmin": requirement_list,
-            "mission_days": float(mission_days),
-            "sky": sky,
-            "label": sky_label(sky),
-            "channel": channel,
-            "instrument": {
-                "name": str(getattr(instrument, "name", "")),
-                "hash": safe_call(instrument, "hash"),
-            },
-            "usability_settings_hash": str(getattr(model, "settings_hash", "")),
-            "by_rho_requirement": aggregate(table),
-            "provenance": prov,
-            "n_computed": len(missing),
-            "n_crossing_computations": len(todo),
-            "n_reused": len(reused),
-            "elapsed_s": round(time.perf_counter() - t0, 3),
-            "compute_s": round(t_compute, 3),
-            # CPU of this process in that stage (the workers' is on top, unless synchronous)
-            "compute_client_cpu_s": round(c_compute, 3),
-            "strategies_per_s": round(len(missing) / t_compute, 2) if t_compute > 0 else None,
-        }
-
-        paths = {"parts": parts_dir}
-        lab = output_labels(sky, channel)
-        with atomic_path(out / "sweep.parquet") as tmp:
-            write_labelled_parquet(table, tmp, lab)
-        paths["sweep"] = out / "sweep.parquet"
-        with atomic_path(out / "sweep_weekly.parquet") as tmp:
-            write_labelled_parquet(weekly, tmp, lab)
-        paths["weekly"] = out / "sweep_weekly.parquet"
-        paths["json"] = atomic_write_text(out / "sweep.json", dumps_json(summary) + "\n")
-        if report:
-            from planner.report import write_sweep_report
-
-            curves = WeeklyCurves(keys, counts, complete, rho_deg_list, requirement_list)
-            paths["report"] = write_sweep_report(
-                table, summary, curves, out / "report.html", heat_maps=heat_maps
-            )
-        done.update(table=table, weekly=weekly, summary=summary, paths=paths)
-
-    if todo and scheduler != "synchronous":
-        run_batches(todo, data, model, args, scheduler, n_workers, save, after=finish)
-    else:
+    if todo and scheduler == "synchronous":
         for ck, s in todo:
             save([(ck, evaluate_batch(data, [s], model, *args)[0])])
-        finish()
-    table, weekly, summary, paths = (done[k] for k in ("table", "weekly", "summary", "paths"))
+    elif todo:
+        run_batches(todo, data, model, args, scheduler, n_workers, save)
+    # strategies evaluated (and their parts written) per second of this stage, cluster
+    # start included: the rate a user sees
+    t_compute = time.perf_counter() - t_start
+    c_compute = time.process_time() - c_start
+
+    counts = np.stack([results[k][0] for k in keys])
+    complete = np.stack([np.broadcast_to(results[k][1], default_complete.shape) for k in keys])
+    labels = pd.DataFrame([label_of[k] for k in keys])
+    table = summary_table(labels, counts, complete, rho_deg_list, requirement_list)
+    weekly = weekly_frame(labels, counts, complete, rho_deg_list, requirement_list)
+
+    prov = dict(provenance or {})
+    from catalog.provenance import version_info  # noqa: PLC0415
+
+    prov.update(version_info())
+    sky = prov.get("sky") or getattr(catalog, "attrs", {}).get("sky") or "unknown"
+    prov.setdefault("sky", sky)
+    from planner.channels import channel_label
+    from planner.labels import labels as output_labels
+    from planner.labels import sky_label, write_labelled_parquet
+
+    channel = channel_label(instrument) if hasattr(instrument, "noise_jy") else "unknown"
+    prov.setdefault("channel", channel)
+    summary = {
+        "n_strategies": len(strategies),
+        "n_rows": int(len(table)),
+        "rho_deg": rho_deg_list,
+        "requirement_arcmin": requirement_list,
+        "mission_days": float(mission_days),
+        "sky": sky,
+        "label": sky_label(sky),
+        "channel": channel,
+        "instrument": {
+            "name": str(getattr(instrument, "name", "")),
+            "hash": safe_call(instrument, "hash"),
+        },
+        "usability_settings_hash": str(getattr(model, "settings_hash", "")),
+        "by_rho_requirement": aggregate(table),
+        "provenance": prov,
+        "n_computed": len(missing),
+        "n_crossing_computations": len(todo),
+        "n_reused": len(reused),
+        "elapsed_s": round(time.perf_counter() - t0, 3),
+        "compute_s": round(t_compute, 3),
+        # CPU of this process in that stage (the workers' is on top, unless synchronous)
+        "compute_client_cpu_s": round(c_compute, 3),
+        "strategies_per_s": round(len(missing) / t_compute, 2) if t_compute > 0 else None,
+    }
+
+    paths = {"parts": parts_dir}
+    lab = output_labels(sky, channel)
+    with atomic_path(out / "sweep.parquet") as tmp:
+        write_labelled_parquet(table, tmp, lab)
+    paths["sweep"] = out / "sweep.parquet"
+    with atomic_path(out / "sweep_weekly.parquet") as tmp:
+        write_labelled_parquet(weekly, tmp, lab)
+    paths["weekly"] = out / "sweep_weekly.parquet"
+    paths["json"] = atomic_write_text(out / "sweep.json", dumps_json(summary) + "\n")
+    if report:
+        from planner.report import write_sweep_report
+
+        curves = WeeklyCurves(keys, counts, complete, rho_deg_list, requirement_list)
+        paths["report"] = write_sweep_report(table, summary, curves, out / "report.html")
     return SweepResult(
         table=table,
         weekly=weekly,
@@ -472,43 +458,6 @@ def run_sweep(
         n_computed=len(missing),
         n_reused=len(reused),
     )
-
-
-def _heat_maps_on(client, table: pd.DataFrame):
-    """The report's ``heat_maps`` drawn on the workers: one task per worker, each drawing
-    its share of the (rho, requirement) pairs on one figure, submitted now; None when the
-    table has no sinusoidal grid. Pairs or colour ranges the tasks were not given, or a
-    task that fails, are drawn here instead."""
-    from planner.report_sweep import heat_limits, heat_map_pngs
-    from planner.sweep_dask import n_workers_of
-
-    if not {"amplitude_deg", "periods", "phase_deg"} <= set(table.columns):
-        return None
-    lims = {v: heat_limits(table, v) for v in ("weekly_min", "weekly_mean")}
-    pairs = [
-        tuple(p) for p in table[["rho_deg", "requirement_arcmin"]].drop_duplicates().to_numpy(float)
-    ]
-    n = min(n_workers_of(client), len(pairs))
-    chunks = [pairs[i::n] for i in range(n)]
-    cols = ["rho_deg", "requirement_arcmin", "amplitude_deg", "periods", "phase_deg"]
-    data = table[[*cols, "weekly_min", "weekly_mean"]]
-    futures = [client.submit(heat_map_pngs, data, c, lims, pure=False) for c in chunks]
-
-    def heat_maps(sweep_df, order, want_lims):
-        drawn = {}
-        if want_lims == lims:
-            try:
-                for chunk, pngs in zip(chunks, client.gather(futures), strict=True):
-                    drawn.update(zip(chunk, pngs, strict=True))
-            except Exception:  # noqa: BLE001 - drawn here instead
-                drawn = {}
-        rest = [tuple(p) for p in order if tuple(p) not in drawn]
-        drawn.update(zip(rest, heat_map_pngs(sweep_df, rest, want_lims), strict=True))
-        heat_maps.drawn_here += len(rest)
-        return [drawn[tuple(p)] for p in order]
-
-    heat_maps.drawn_here = 0  # pairs the workers did not draw (for the tests)
-    return heat_maps
 
 
 def _part_readable(path: os.PathLike) -> bool:

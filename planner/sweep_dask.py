@@ -226,15 +226,13 @@ def run_batches(
     scheduler,
     n_workers: int | None,
     save: Callable,
-    after: Callable | None = None,
 ) -> None:
     """Evaluate ``todo`` (``[(key, strategy), ...]``) on Dask; ``save(batch)`` each batch.
 
     ``data`` and ``model`` are scattered to every worker once; the strategies go in
     batches (:func:`batch_size`) to :func:`planner.sweep_eval.evaluate_batch` with
     ``args``. ``save`` gets ``[(key, result), ...]`` in the client as each batch finishes,
-    so an interrupted sweep keeps every finished batch. ``after(client)`` then runs
-    before the cluster closes.
+    so an interrupted sweep keeps every finished batch.
     """
     from distributed import as_completed
 
@@ -267,8 +265,6 @@ def run_batches(
             results = fut.result()  # a worker's PointcalError is re-raised here as such
             save(list(zip(batches.pop(fut.key), results, strict=True)))
             fut.release()
-        if after is not None:
-            after(client)
     except BaseException as exc:
         _quiet_dask()
         if isinstance(exc, KeyboardInterrupt) and cluster is not None:

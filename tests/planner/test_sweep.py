@@ -980,30 +980,3 @@ def test_summary_table_equals_summarise_weekly():
     tot = counts[1, 2, 1, 2]
     r = fast.iloc[1 * 6 + 1 * 3 + 2]
     assert r["weekly_min"] == pytest.approx(tot.min()) and r["weeks_below_one"] == (tot < 1).sum()
-
-
-def _heat_images(html_path):
-    import re
-
-    text = html_path.read_text()
-    return re.findall(r'<img alt="heat maps ([^"]+)" src="data:image/png;base64,([^"]+)"', text)
-
-
-def test_heat_maps_drawn_on_the_workers_equal_those_drawn_here(tmp_path, monkeypatch):
-    # the cluster's workers draw the report's heat maps; the pages must show the same
-    # images as a run without Dask, pair by pair and in the same order
-    made = []
-    real = sweep._heat_maps_on
-
-    def spy(client, table):
-        made.append(real(client, table))
-        return made[-1]
-
-    monkeypatch.setattr(sweep, "_heat_maps_on", spy)
-    dist = run(tmp_path / "dist", scheduler=None, n_workers=2)
-    assert len(made) == 1 and made[0].drawn_here == 0  # every pair drawn by a worker
-    sync = run(tmp_path / "sync", scheduler="synchronous")
-    assert len(made) == 1  # no cluster, no workers to draw them
-    a, b = _heat_images(dist.paths["report"]), _heat_images(sync.paths["report"])
-    assert len(a) == len(RHOS) * len(REQS) and [x for x, _ in a] == [x for x, _ in b]
-    assert a == b
