@@ -46,28 +46,55 @@ def with_label_columns(df: pd.DataFrame, sky, channel) -> pd.DataFrame:
     return out
 
 
-def write_labelled_parquet(df: pd.DataFrame, path, lab: dict, extra: dict | None = None) -> None:
+def dictionary_columns(table) -> list[str]:
+    """Columns of an Arrow ``table`` worth dictionary-encoding in Parquet: the strings.
+
+    The sweep's weekly tables repeat each strategy's key and name on every row, but their counts
+    are nearly all distinct floats: dictionary-encoding those (pyarrow's default for every
+    column) only to fall back to plain encoding took ~40 % of a write, for a file ~10 %
+    smaller. The values read back are the same either way.
+    """
+    import pyarrow as pa
+
+    return [
+        f.name
+        for f in table.schema
+        if pa.types.is_string(f.type)
+        or pa.types.is_large_string(f.type)
+        or pa.types.is_dictionary(f.type)
+    ]
+
+
+def write_labelled_parquet(
+    df: pd.DataFrame, path, lab: dict, extra: dict | None = None, *, use_dictionary=True
+) -> None:
     """Write ``df`` to Parquet at ``path`` with the labels ``lab`` in the schema metadata.
 
     ``extra`` maps further metadata keys (str) to JSON-serialisable values.
+    ``use_dictionary``: as for ``pyarrow.parquet.write_table``, or ``"strings"`` for the
+    string columns only (faster for large tables of distinct floats; same values read
+    back).
     """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    plain = df.copy()
+    plain = df.copy(deep=False)  # only the attrs differ (they go into the metadata below)
     plain.attrs = {}
     table = pa.Table.from_pandas(plain, preserve_index=False)
+    if isinstance(use_dictionary, str) and use_dictionary == "strings":
+        use_dictionary = dictionary_columns(table)
     meta = dict(table.schema.metadata or {})
     for k, v in lab.items():
         meta[f"pointcal.{k}".encode()] = str(v).encode()
     meta[b"PANDAS_ATTRS"] = json.dumps(dict(lab)).encode()
     for k, v in (extra or {}).items():
         meta[str(k).encode()] = json.dumps(v, default=str).encode()
-    pq.write_table(table.replace_schema_metadata(meta), path)
+    pq.write_table(table.replace_schema_metadata(meta), path, use_dictionary=use_dictionary)
 
 
 __all__ = [
     "SYNTHETIC_LABEL",
+    "dictionary_columns",
     "labels",
     "sky_label",
     "with_label_columns",

@@ -18,7 +18,7 @@ from planner.report_html import (
     _is_synthetic,
     _json_text,
     _page,
-    _png,
+    _png,  # noqa: F401 - the other reports' writer, kept importable from here
     _table,
 )
 
@@ -66,7 +66,33 @@ def _canvas_png(fig) -> bytes:
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).save(buf, format="png")
+    Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).save(
+        buf, format="png", compress_level=PNG_LEVEL
+    )
+    return buf.getvalue()
+
+
+#: zlib level of the report's PNGs. The heat maps are flat colour: level 1 makes files as
+#: small as the default level 6 (within a few %) in ~2/3 of the time (encoding was ~40 %
+#: of drawing a heat-map pair). The pixels are the same at every level.
+PNG_LEVEL = 1
+
+
+def _png_fast(fig) -> bytes:
+    """:func:`planner.report_html._png` (same pixels) at zlib level :data:`PNG_LEVEL`."""
+    import io
+
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(
+        buf,
+        format="png",
+        dpi=96,
+        bbox_inches="tight",
+        pil_kwargs={"compress_level": PNG_LEVEL},
+    )
+    plt.close(fig)
     return buf.getvalue()
 
 
@@ -280,7 +306,7 @@ def _fig_curves(
     ax.set_ylabel("expected usable calibrators (log scale)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, frameon=False, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))
-    return _png(fig)
+    return _png_fast(fig)
 
 
 def distinct_strategies(sl: pd.DataFrame) -> pd.DataFrame:

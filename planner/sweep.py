@@ -35,6 +35,7 @@ import os
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -73,8 +74,10 @@ from planner.sweep_grid import (
 )
 from planner.sweep_tables import (
     STAT_COLUMNS,
+    PartSpec,
     WeeklyCurves,
     aggregate,
+    expand_batch,
     finished_strategies,
     inputs_fingerprint,
     part_name,
@@ -83,6 +86,7 @@ from planner.sweep_tables import (
     summarise_weekly,
     summary_table,
     weekly_frame,
+    write_batch_part,
     write_part,
 )
 
@@ -104,6 +108,10 @@ class SweepResult:
         ``{"sweep": ..., "weekly": ..., "json": ..., "report": ..., "parts": ...}``.
     n_computed, n_reused : int
         Strategies computed in this call / taken from existing part files (resume).
+    timings : dict
+        ``compute_s`` (wall) and ``compute_client_cpu_s`` (this process's CPU) of the
+        compute stage, and ``tables_thread_cpu_s``: CPU of the thread that built and wrote
+        the two tables while the report was drawn (benchmarks).
     """
 
     table: pd.DataFrame
@@ -112,6 +120,7 @@ class SweepResult:
     paths: dict = field(default_factory=dict)
     n_computed: int = 0
     n_reused: int = 0
+    timings: dict = field(default_factory=dict)
 
 
 def evaluate_strategy(
@@ -351,22 +360,25 @@ def run_sweep(
         step(len(reused))
     label_of = {k: strategy_labels(s) for k, s in zip(keys, strategies, strict=True)}
 
-    def save(batch) -> None:
-        """Write one part for a finished batch ``[(canonical key, result), ...]``."""
-        done = []
-        for ck, (counts, complete) in batch:
-            complete = default_complete if complete is None else complete
-            done += [(key, counts, complete) for key, _ in groups[ck]]
-        names = [k for k, _, _ in done]
-        write_part(
+    def part_spec(batch_keys) -> PartSpec:
+        members = [[(k, label_of[k]) for k, _ in groups[ck]] for ck in batch_keys]
+        names = [k for m in members for k, _ in m]
+        return PartSpec(
             parts_dir / part_name(names),
-            [label_of[k] for k in names],
-            [c for _, c, _ in done],
-            [m for _, _, m in done],
+            members,
             rho_deg_list,
             requirement_list,
+            np.asarray(default_complete),
         )
-        for key, counts, complete in done:
+
+    def save(batch, written: bool = False) -> None:
+        """Keep a finished batch ``[(canonical key, result), ...]``; write its part file
+        unless a worker has (``written``)."""
+        spec = part_spec([ck for ck, _ in batch])
+        batch_results = [r for _, r in batch]
+        if not written:
+            write_batch_part(spec, batch_results)
+        for key, counts, complete in expand_batch(spec, batch_results):
             results[key] = (counts, complete)
             step(1)
 
@@ -386,7 +398,7 @@ def run_sweep(
         for ck, s in todo:
             save([(ck, evaluate_batch(data, [s], model, *args)[0])])
     elif todo:
-        run_batches(todo, data, model, args, scheduler, n_workers, save)
+        run_batches(todo, data, model, args, scheduler, n_workers, save, part_spec)
     # strategies evaluated (and their parts written) per second of this stage, cluster
     # start included: the rate a user sees
     t_compute = time.perf_counter() - t_start
@@ -396,7 +408,6 @@ def run_sweep(
     complete = np.stack([np.broadcast_to(results[k][1], default_complete.shape) for k in keys])
     labels = pd.DataFrame([label_of[k] for k in keys])
     table = summary_table(labels, counts, complete, rho_deg_list, requirement_list)
-    weekly = weekly_frame(labels, counts, complete, rho_deg_list, requirement_list)
 
     prov = dict(provenance or {})
     from catalog.provenance import version_info  # noqa: PLC0415
@@ -438,18 +449,29 @@ def run_sweep(
 
     paths = {"parts": parts_dir}
     lab = output_labels(sky, channel)
-    with atomic_path(out / "sweep.parquet") as tmp:
-        write_labelled_parquet(table, tmp, lab)
-    paths["sweep"] = out / "sweep.parquet"
-    with atomic_path(out / "sweep_weekly.parquet") as tmp:
-        write_labelled_parquet(weekly, tmp, lab)
-    paths["weekly"] = out / "sweep_weekly.parquet"
-    paths["json"] = atomic_write_text(out / "sweep.json", dumps_json(summary) + "\n")
-    if report:
-        from planner.report import write_sweep_report
 
-        curves = WeeklyCurves(keys, counts, complete, rho_deg_list, requirement_list)
-        paths["report"] = write_sweep_report(table, summary, curves, out / "report.html")
+    def write_tables() -> tuple[pd.DataFrame, float]:
+        # pyarrow encodes and writes without the GIL: this runs on the second core while
+        # the report draws (the weekly table is ~0.8 M rows)
+        c = time.thread_time()
+        weekly = weekly_frame(labels, counts, complete, rho_deg_list, requirement_list)
+        with atomic_path(out / "sweep.parquet") as tmp:
+            write_labelled_parquet(table, tmp, lab, use_dictionary="strings")
+        with atomic_path(out / "sweep_weekly.parquet") as tmp:
+            write_labelled_parquet(weekly, tmp, lab, use_dictionary="strings")
+        return weekly, time.thread_time() - c
+
+    with ThreadPoolExecutor(1, thread_name_prefix="pointcal-sweep-tables") as pool:
+        tables = pool.submit(write_tables)
+        paths["json"] = atomic_write_text(out / "sweep.json", dumps_json(summary) + "\n")
+        if report:
+            from planner.report import write_sweep_report
+
+            curves = WeeklyCurves(keys, counts, complete, rho_deg_list, requirement_list)
+            paths["report"] = write_sweep_report(table, summary, curves, out / "report.html")
+        weekly, c_tables = tables.result()
+    paths["sweep"] = out / "sweep.parquet"
+    paths["weekly"] = out / "sweep_weekly.parquet"
     return SweepResult(
         table=table,
         weekly=weekly,
@@ -457,6 +479,11 @@ def run_sweep(
         paths=paths,
         n_computed=len(missing),
         n_reused=len(reused),
+        timings={
+            "compute_s": t_compute,
+            "compute_client_cpu_s": c_compute,
+            "tables_thread_cpu_s": c_tables,
+        },
     )
 
 

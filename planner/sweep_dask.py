@@ -218,6 +218,49 @@ def n_workers_of(client) -> int:
         return 1
 
 
+def evaluate_and_write(data, strategies, model, *args, part=None):
+    """:func:`planner.sweep_eval.evaluate_batch`, then the batch's part file written here
+    (``part``, a :class:`planner.sweep_tables.PartSpec`) when given: run on a worker that
+    shares the client's filesystem, the client only receives the arrays."""
+    from planner.sweep_eval import evaluate_batch
+    from planner.sweep_tables import write_batch_part
+
+    results = evaluate_batch(data, strategies, model, *args)
+    if part is not None:
+        write_batch_part(part, results)
+    return results
+
+
+def _local_addresses() -> set[str]:
+    import socket
+
+    out = {"127.0.0.1", "::1", "localhost"}
+    with contextlib.suppress(OSError):
+        name = socket.gethostname()
+        out.add(name)
+        out.update(info[4][0] for info in socket.getaddrinfo(name, None))
+    return out
+
+
+def workers_are_local(client) -> bool:
+    """Whether every worker of ``client`` runs on this machine (so writes the same
+    filesystem): true for a LocalCluster, false when any worker is elsewhere or the
+    scheduler cannot say."""
+    from urllib.parse import urlsplit
+
+    try:
+        workers = list(client.scheduler_info()["workers"])
+    except Exception:  # noqa: BLE001 - then the client writes the parts
+        return False
+    if not workers:
+        return False
+    local = _local_addresses()
+    try:
+        return all(urlsplit(w).hostname in local for w in workers)
+    except ValueError:
+        return False
+
+
 def run_batches(
     todo: Sequence,
     data,
@@ -226,34 +269,40 @@ def run_batches(
     scheduler,
     n_workers: int | None,
     save: Callable,
+    part_spec: Callable | None = None,
 ) -> None:
     """Evaluate ``todo`` (``[(key, strategy), ...]``) on Dask; ``save(batch)`` each batch.
 
     ``data`` and ``model`` are scattered to every worker once; the strategies go in
     batches (:func:`batch_size`) to :func:`planner.sweep_eval.evaluate_batch` with
     ``args``. ``save`` gets ``[(key, result), ...]`` in the client as each batch finishes,
-    so an interrupted sweep keeps every finished batch.
+    so an interrupted sweep keeps every finished batch. With ``part_spec`` (batch keys ->
+    :class:`planner.sweep_tables.PartSpec`) and workers on this machine
+    (:func:`workers_are_local`), each worker writes its batch's part file itself and
+    ``save`` is called with ``written=True``: the client's share of the compute stage is
+    then only receiving the arrays.
     """
     from distributed import as_completed
-
-    from planner.sweep_eval import evaluate_batch
 
     client, cluster = connect(scheduler, n_workers=n_workers)
     own_client = not _is_client(scheduler)
     try:
         data_f = client.scatter(data, broadcast=True)
         model_f = client.scatter(model, broadcast=True)
+        on_workers = part_spec is not None and workers_are_local(client)
         run_id = uuid.uuid4().hex[:8]  # task keys unique even on a shared scheduler
         size = batch_size(len(todo), n_workers_of(client))
         batches, futs = {}, []
         for i in range(0, len(todo), size):
             batch = list(todo[i : i + size])
+            part = part_spec([k for k, _ in batch]) if on_workers else None
             fut = client.submit(
-                evaluate_batch,
+                evaluate_and_write,
                 data_f,
                 [s for _, s in batch],
                 model_f,
                 *args,
+                part=part,
                 key=f"pointcal-sweep-{run_id}-{i // size}",
                 pure=False,
             )
@@ -263,7 +312,11 @@ def run_batches(
         del futs  # as_completed now holds the only references: results freed once saved
         for fut in pending:
             results = fut.result()  # a worker's PointcalError is re-raised here as such
-            save(list(zip(batches.pop(fut.key), results, strict=True)))
+            batch = list(zip(batches.pop(fut.key), results, strict=True))
+            if on_workers:
+                save(batch, written=True)
+            else:
+                save(batch)
             fut.release()
     except BaseException as exc:
         _quiet_dask()

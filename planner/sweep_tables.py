@@ -18,12 +18,14 @@ from __future__ import annotations
 
 import hashlib
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from catalog.atomic import atomic_path
+from planner.labels import dictionary_columns
 from planner.sweep_eval import WEEKLY_COLUMNS
 
 #: Statistic columns of a sweep.parquet row (besides strategy parameters, rho, requirement).
@@ -82,8 +84,56 @@ def write_part(path, labels: Sequence[Mapping], counts, complete, rhos, reqs) ->
     complete = np.stack([np.broadcast_to(c, counts.shape[2:]) for c in complete])
     frame = pd.DataFrame(list(labels))
     table = weekly_frame(frame, counts, complete, rhos, reqs)
+    arrow = pa.Table.from_pandas(table, preserve_index=False)
     with atomic_path(path) as tmp:
-        pq.write_table(pa.Table.from_pandas(table, preserve_index=False), tmp)
+        pq.write_table(arrow, tmp, use_dictionary=dictionary_columns(arrow))
+
+
+@dataclass(frozen=True)
+class PartSpec:
+    """What writing a batch's part file needs besides its results (sent with the task
+    when the workers write the parts themselves).
+
+    Attributes
+    ----------
+    path : Path
+        The part file.
+    members : list of list of (key, labels)
+        Per strategy of the batch, the strategies that share its results (sinusoidal
+        A = 0 strategies are computed once) with their label dicts.
+    rhos, reqs : list of float
+    default_complete : ndarray (R, Q, W)
+        Whole weeks of a strategy whose weekly counter does not say.
+    """
+
+    path: Path
+    members: list
+    rhos: list
+    reqs: list
+    default_complete: np.ndarray
+
+
+def expand_batch(spec: PartSpec, results) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``[(key, counts, complete), ...]`` of every strategy a batch's results stand for."""
+    done = []
+    for members, (counts, complete) in zip(spec.members, results, strict=True):
+        complete = spec.default_complete if complete is None else complete
+        done += [(key, counts, complete) for key, _ in members]
+    return done
+
+
+def write_batch_part(spec: PartSpec, results) -> None:
+    """Write the part file of one batch's ``results`` (``[(counts, complete), ...]``)."""
+    labels = [lab for members in spec.members for _, lab in members]
+    done = expand_batch(spec, results)
+    write_part(
+        spec.path,
+        labels,
+        [c for _, c, _ in done],
+        [m for _, _, m in done],
+        spec.rhos,
+        spec.reqs,
+    )
 
 
 def read_part(path, rhos, reqs, n_weeks: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:

@@ -980,3 +980,107 @@ def test_summary_table_equals_summarise_weekly():
     tot = counts[1, 2, 1, 2]
     r = fast.iloc[1 * 6 + 1 * 3 + 2]
     assert r["weekly_min"] == pytest.approx(tot.min()) and r["weeks_below_one"] == (tot < 1).sum()
+
+
+# ----------------------------------------------------------------------------------------
+# Part files written by the workers; the tables written beside the report
+# ----------------------------------------------------------------------------------------
+def _parts(out_dir) -> dict:
+    return {p.name: pd.read_parquet(p) for p in sorted((out_dir / "parts").glob("*.parquet"))}
+
+
+def test_workers_write_the_parts_the_client_would(tmp_path, monkeypatch):
+    # the client writes (as for a remote scheduler)...
+    monkeypatch.setattr(sweep_dask, "workers_are_local", lambda client: False)
+    by_client = run(tmp_path / "client", scheduler=None, n_workers=2, report=False)
+    monkeypatch.undo()
+
+    # ...then the workers of a local cluster: the client's writer is made to fail, so every
+    # part file below was written by a worker process
+    def refuse(spec, results):
+        raise AssertionError(f"the client wrote {spec.path.name}")
+
+    monkeypatch.setattr(sweep, "write_batch_part", refuse)
+    by_workers = run(tmp_path / "workers", scheduler=None, n_workers=2, report=False)
+    a, b = _parts(tmp_path / "client" / "out"), _parts(tmp_path / "workers" / "out")
+    assert len(a) == 8 and sorted(a) == sorted(b)  # 8 strategies, one per task
+    for name in a:
+        pd.testing.assert_frame_equal(a[name], b[name])
+    pd.testing.assert_frame_equal(by_client.table, by_workers.table)
+    pd.testing.assert_frame_equal(by_client.weekly, by_workers.weekly)
+    # a resume reads the workers' parts back: nothing recomputed, the same tables
+    monkeypatch.undo()
+    again = run(tmp_path / "workers", scheduler="synchronous", resume=True, report=False)
+    assert again.n_reused == 8 and again.n_computed == 0
+    pd.testing.assert_frame_equal(again.table, by_workers.table)
+    pd.testing.assert_frame_equal(again.weekly, by_workers.weekly)
+
+
+def test_resume_after_a_partial_worker_written_sweep(tmp_path):
+    first = grid()[:3]
+    run(tmp_path, scheduler=None, n_workers=2, strategies=first, report=False)
+    res = run(tmp_path, scheduler=None, n_workers=2, resume=True, report=False)
+    assert res.n_reused == 3 and res.n_computed == 5
+    ref = run(tmp_path / "fresh", scheduler="synchronous", report=False)
+    key = ["strategy_key", "rho_deg", "requirement_arcmin"]
+    pd.testing.assert_frame_equal(
+        res.table.sort_values(key).reset_index(drop=True),
+        ref.table.sort_values(key).reset_index(drop=True),
+    )
+
+
+class _FakeClient:
+    def __init__(self, workers=None, error=None):
+        self.workers, self.error = workers, error
+
+    def scheduler_info(self):
+        if self.error:
+            raise self.error
+        return {"workers": {w: {} for w in self.workers}}
+
+
+def test_workers_are_local_only_when_every_worker_is_on_this_machine():
+    local = ["tcp://127.0.0.1:40001", "tcp://127.0.0.1:40002"]
+    assert sweep_dask.workers_are_local(_FakeClient(local))
+    assert sweep_dask.workers_are_local(_FakeClient([f"tcp://{socket.gethostname()}:1"]))
+    # 192.0.2.0/24 is reserved for documentation: never this machine
+    assert not sweep_dask.workers_are_local(_FakeClient([*local, "tcp://192.0.2.7:40003"]))
+    assert not sweep_dask.workers_are_local(_FakeClient([]))
+    assert not sweep_dask.workers_are_local(_FakeClient(error=OSError("gone")))
+
+
+def test_string_dictionary_parquet_reads_back_the_same(tmp_path):
+    import pyarrow.parquet as pq
+
+    from planner.labels import write_labelled_parquet
+
+    res = run(tmp_path, report=False)
+    lab = {"sky": "synthetic"}
+    write_labelled_parquet(res.weekly, tmp_path / "default.parquet", lab)
+    write_labelled_parquet(res.weekly, tmp_path / "strings.parquet", lab, use_dictionary="strings")
+    a = pd.read_parquet(tmp_path / "default.parquet")
+    b = pd.read_parquet(tmp_path / "strings.parquet")
+    pd.testing.assert_frame_equal(a, b)
+    assert a.attrs == b.attrs == lab
+    meta = pq.ParquetFile(tmp_path / "strings.parquet").metadata.row_group(0)
+    encodings = {
+        meta.column(i).path_in_schema: meta.column(i).encodings for i in range(meta.num_columns)
+    }
+    dictionary = {n for n, e in encodings.items() if any("DICTIONARY" in x for x in e)}
+    assert dictionary == {"strategy_key", "strategy"}
+    # the sweep's own files: the same rows as the result
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(tmp_path / "out" / "sweep_weekly.parquet"), res.weekly
+    )
+
+
+def test_table_write_failure_beside_the_report_is_raised(tmp_path, monkeypatch):
+    import planner.labels
+
+    def fail(df, path, lab, extra=None, **kw):
+        raise OSError(f"{path}: disk full")
+
+    monkeypatch.setattr(planner.labels, "write_labelled_parquet", fail)
+    with pytest.raises(OSError, match="disk full"):
+        run(tmp_path, report=True)
+    assert not (tmp_path / "out" / "sweep_weekly.parquet").exists()
