@@ -16,8 +16,8 @@ compute stage (strategies evaluated, parts written) and the tables + report; str
 per second; the CPU seconds the workers and this process (the client) spent; and the
 time the same CPU work would take on idle cores (``projected``: the compute stage cannot
 be shorter than its busiest worker nor than all its CPU seconds spread over the cores,
-and the tables and report run in this process after it, the tables in a thread beside the
-report). The load average is printed at
+and the tables and report run in this process after it: the tables, and the report's PNG
+encoding, in threads beside the report's drawing). The load average is printed at
 the start and the end: on a shared machine the wall times say little, the CPU seconds
 and the projection more. First, the CPU time of one strategy in one process (no Dask).
 With ``--n`` below 1,000 the time for 1,000 is extrapolated from the rate (said so).
@@ -182,10 +182,12 @@ def main() -> int:
         # the tail (tables, report) runs in this process alone, after the compute stage
         tail_cpu = client_cpu - res.timings["compute_client_cpu_s"]
         stage_cpu = sum(worker_cpu.values()) + (client_cpu - tail_cpu)
-        # the tables are built and written in a thread while the report draws: on idle
-        # cores the tail lasts as long as the longer of the two
-        tables_cpu = res.timings.get("tables_thread_cpu_s", 0.0)
-        tail_proj = max(tail_cpu - tables_cpu, tables_cpu) if n_cores > 1 else tail_cpu
+        # the tables are built and written, and the report's PNGs encoded, in threads
+        # beside the report's drawing: on idle cores the tail lasts as long as the main
+        # thread's share, or its CPU spread over the cores
+        tables_cpu = res.timings["tables_thread_cpu_s"]
+        main_cpu = res.timings["tail_main_thread_cpu_s"]
+        tail_proj = max(main_cpu, tail_cpu / n_cores)
         projected = max(max(worker_cpu.values()), stage_cpu / n_cores) + tail_proj
         results[w] = (wall, projected)
         extra = ""
@@ -200,8 +202,8 @@ def main() -> int:
             f"  CPU: workers {sum(worker_cpu.values()):.2f} s "
             f"({sum(worker_cpu.values()) / len(strategies) * 1e3:.1f} ms/strategy), client "
             f"{client_cpu:.2f} s ({client_cpu - tail_cpu:.2f} s while computing, "
-            f"{tail_cpu:.2f} s after: {tables_cpu:.2f} s of it tables in a thread beside "
-            f"the report); projected "
+            f"{tail_cpu:.2f} s after, {main_cpu:.2f} s of it in the main thread and "
+            f"{tables_cpu:.2f} s writing the tables beside it); projected "
             f"on {n_cores} idle cores: {projected:.1f} s; rows {len(res.table)}; peak worker "
             f"RSS {max(mem.values()) / 1024:.0f} MB (at the end "
             f"{max(rss_now.values()) / 2**20:.0f} MB)"

@@ -59,16 +59,25 @@ def heat_limits(sweep_df: pd.DataFrame, value: str) -> tuple[float, float]:
     return 0.0, top if top > 0 else 1.0
 
 
-def _canvas_png(fig) -> bytes:
-    """PNG of what the figure's Agg canvas holds now (no new drawing)."""
+def _canvas_png(fig, pool=None):
+    """PNG of what the figure's Agg canvas holds now (no new drawing).
+
+    With ``pool`` (an executor) the pixels are copied and encoded there: a Future of the
+    bytes. PIL encodes without the GIL, so the next pair is drawn meanwhile.
+    """
+    pixels = np.asarray(fig.canvas.buffer_rgba())
+    if pool is None:
+        return _encode_png(pixels)
+    return pool.submit(_encode_png, pixels.copy())
+
+
+def _encode_png(pixels: np.ndarray) -> bytes:
     import io
 
     from PIL import Image
 
     buf = io.BytesIO()
-    Image.fromarray(np.asarray(fig.canvas.buffer_rgba())).save(
-        buf, format="png", compress_level=PNG_LEVEL
-    )
+    Image.fromarray(pixels).save(buf, format="png", compress_level=PNG_LEVEL)
     return buf.getvalue()
 
 
@@ -124,9 +133,10 @@ class _HeatFigure:
 
     METRICS = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
 
-    def __init__(self):
+    def __init__(self, pool=None):
         self.fig = None
         self.signature = None
+        self.pool = pool  # executor for the PNG encoding (render then returns Futures)
 
     def close(self) -> None:
         import matplotlib.pyplot as plt
@@ -173,7 +183,7 @@ class _HeatFigure:
         fig.draw_artist(self.title_band)
         self.title.set_text(f"rho = {rho:g} deg, requirement {req:g} arcmin")
         fig.draw_artist(self.title)
-        return _canvas_png(fig)
+        return _canvas_png(fig, self.pool)
 
     def _build(self, periods, grids, lims) -> None:
         import matplotlib.pyplot as plt
@@ -440,15 +450,21 @@ def render_sweep_report(
         order = sorted(
             pairs.tolist(), key=lambda t: not (np.isclose(t[0], rho) and np.isclose(t[1], req))
         )
-        canvas = _HeatFigure()
+        from concurrent.futures import ThreadPoolExecutor
+
+        pool = ThreadPoolExecutor(1, thread_name_prefix="pointcal-report-png")
+        canvas = _HeatFigure(pool)
         try:
-            for k, (r, q) in enumerate(order):
+            drawn = []
+            for r, q in order:
                 sub = sweep_df[
                     np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
                     & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
                 ]
+                drawn.append((r, q, sub, _fig_heat_pair(sub, lims, r, q, canvas=canvas)))
+            for k, (r, q, sub, png) in enumerate(drawn):
                 fig = _figure(
-                    _fig_heat_pair(sub, lims, r, q, canvas=canvas),
+                    png.result() if hasattr(png, "result") else png,
                     f"heat maps rho={r:g} requirement={q:g}",
                     f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
                     "(bottom) of the expected usable calibrators, one column per n.",
@@ -462,6 +478,7 @@ def render_sweep_report(
                 )
         finally:
             canvas.close()
+            pool.shutdown(wait=True)
 
     ranked = distinct_strategies(sl).sort_values(["weekly_min", "weekly_mean"], ascending=False)
     best = ranked.head(n_best)

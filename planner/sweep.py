@@ -110,8 +110,10 @@ class SweepResult:
         Strategies computed in this call / taken from existing part files (resume).
     timings : dict
         ``compute_s`` (wall) and ``compute_client_cpu_s`` (this process's CPU) of the
-        compute stage, and ``tables_thread_cpu_s``: CPU of the thread that built and wrote
-        the two tables while the report was drawn (benchmarks).
+        compute stage; ``tables_thread_cpu_s``: CPU of the thread that built and wrote
+        the two tables while the report was drawn; ``tail_main_thread_cpu_s``: CPU of
+        the calling thread after the compute stage (the report's PNGs are encoded in
+        another thread). For benchmarks.
     """
 
     table: pd.DataFrame
@@ -403,6 +405,7 @@ def run_sweep(
     # start included: the rate a user sees
     t_compute = time.perf_counter() - t_start
     c_compute = time.process_time() - c_start
+    c_main = time.thread_time()  # this thread's share of what follows (threads beside it)
 
     counts = np.stack([results[k][0] for k in keys])
     complete = np.stack([np.broadcast_to(results[k][1], default_complete.shape) for k in keys])
@@ -483,6 +486,7 @@ def run_sweep(
             "compute_s": t_compute,
             "compute_client_cpu_s": c_compute,
             "tables_thread_cpu_s": c_tables,
+            "tail_main_thread_cpu_s": time.thread_time() - c_main,
         },
     )
 
