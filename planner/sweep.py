@@ -7,9 +7,10 @@ and every (rho, requirement) combination is evaluated on them
 batches, with the reduced catalogue and the usability model scattered to every worker
 once (:mod:`planner.sweep_dask`).
 
-Results are written as each strategy finishes: the client writes
-``<out>/parts/<strategy-key>.parquet`` (atomically) as soon as its batch comes back, so an
-interrupted sweep loses no finished work and ``resume=True`` skips the strategies whose
+Results are written as each batch of strategies finishes: ``<out>/parts/<key>.parquet``
+(atomically), by the worker that computed it when the workers share this machine
+(:func:`planner.sweep_dask.workers_are_local`), else by the client as the batch comes
+back, so an interrupted sweep loses no finished work and ``resume=True`` skips the strategies whose
 part file exists. ``<out>/parts/manifest.json`` records a fingerprint of the inputs
 (catalogue, instrument, model, rho and requirement lists, mission length); a resume with
 different inputs is refused rather than mixing two sweeps.
