@@ -201,8 +201,9 @@ def sed_provenance(sed: str) -> dict:
         galaxies = {
             "model": "calibrated",
             "description": "data-calibrated model: cold share and temperature following "
-            "the IRAS 60/100 um colour (catalog.sed_calibrated); central prediction and "
-            "uncertainty for 25 um detections and upper limits",
+            "the IRAS 60/100 um colour and the 60 um luminosity (from the PSCz velocity; "
+            "a reference luminosity without one) (catalog.sed_calibrated); central "
+            "prediction and uncertainty for 25 um detections and upper limits",
             "params": p.as_dict(),
             "fitted_on": str(p.meta.get("fit", {}).get("sample", "")),
             "source_sha256": str(p.meta.get("fit", {}).get("source_sha256", "")),
@@ -328,6 +329,10 @@ def build_catalog(
     ids = np.where(pd.isna(ids), "", ids).astype(str)
     df["pscz_id"] = ids
     df["class"] = np.where(ids != "", "extragalactic", "galactic")
+    if sed == "calibrated" and "cz" in pscz_df.columns:
+        # The calibrated galaxy model uses the PSCz velocity (redshift and luminosity).
+        cz = pscz_df.drop_duplicates("pscz_id").set_index("pscz_id")["cz"]
+        df["cz"] = cz.reindex(ids).to_numpy(dtype=float)
     timings["pscz_match"] = time.perf_counter() - t0
 
     # 4. cuts ---------------------------------------------------------------------------

@@ -382,7 +382,8 @@ def predict_fluxes(
     ----------
     df : DataFrame
         Normalised PSC rows with ``fnu_25, fnu_60, fnu_100`` and ``e_fnu_*`` (Jy), ``q_*``
-        and ``class`` ("galactic" | "extragalactic").
+        and ``class`` ("galactic" | "extragalactic"); optionally ``cz`` (km/s, the PSCz
+        velocity), used by the calibrated galaxy model for redshift and luminosity.
     n_mc : int
         Monte Carlo realisations per source (0: no errors, ``s*_err_jy`` NaN).
     seed : int
@@ -479,9 +480,14 @@ def predict_fluxes(
     t_cold = None
     if sed_model == "calibrated":
         t_cold = np.full(n, np.nan)
+        cz = (
+            pd.to_numeric(df["cz"], errors="coerce").to_numpy(float)
+            if "cz" in df.columns
+            else np.full(n, np.nan)
+        )
         _calibrated_galaxies(
             gal_idx, s60, s100, e60, e100, s25_lim, calibrated_params, model, flag, cols,
-            pred, err, t_cold,
+            pred, err, t_cold, cz,
         )  # fmt: skip
         gal_idx = gal_idx[:0]  # nothing left for the 2003 model or its Monte Carlo
     gm = fit_galaxies(
@@ -654,15 +660,25 @@ def _calibrated(params):
 
 
 def _calibrated_galaxies(idx, s60, s100, e60, e100, s25_lim, params, model, flag, cols, pred,
-                         err, t_cold):  # fmt: skip
-    """Fill the rows ``idx`` with the calibrated model (central value and analytic error)."""
+                         err, t_cold, cz):  # fmt: skip
+    """Fill the rows ``idx`` with the calibrated model (central value and analytic error).
+
+    ``cz`` (km/s; NaN when unknown) gives the redshift and the luminosity descriptor; a
+    galaxy without one is taken at z = 0 with the reference luminosity.
+    """
     from catalog import sed_calibrated
 
     p = _calibrated(params)
     nus = [f * 1e9 for f in FREQS_GHZ]
-    fit = sed_calibrated.components(p, s60[idx], s100[idx], s25_lim[idx])
+    z = cz[idx] / (sed.C_LIGHT / 1e3)
+    known = np.isfinite(z) & (z > 0)
+    z = np.where(known, z, 0.0)
+    ell = sed_calibrated.log_lum60(
+        s60[idx], np.where(known, sed_calibrated.luminosity_distance_mpc(z), np.nan)
+    )
+    fit = sed_calibrated.components(p, s60[idx], s100[idx], s25_lim[idx], z, ell)
     central, sig = sed_calibrated.predict_sigma_ln(
-        p, nus, s60[idx], s100[idx], e60[idx], e100[idx], s25_lim[idx]
+        p, nus, s60[idx], s100[idx], e60[idx], e100[idx], s25_lim[idx], z, ell
     )
     ok = fit.ok
     model[idx[ok]] = "calibrated"

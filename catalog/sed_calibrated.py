@@ -1,4 +1,4 @@
-"""A data-calibrated galaxy dust SED: cold share and temperature follow the IRAS colour.
+"""A data-calibrated galaxy dust SED: cold share and temperature follow colour and luminosity.
 
 Model (all temperatures in the rest frame; a galaxy at redshift ``z`` is evaluated in the
 observed frame with every temperature divided by ``1 + z``, which is exact for greybodies)::
@@ -7,26 +7,33 @@ observed frame with every temperature divided by ``1 + z``, which is exact for g
 
 - colour variable ``u = ln(T* / 30 K)``, with ``T*`` the beta = 2 colour temperature of
   S60/S100 (rest frame): a descriptor of how warm the galaxy looks to IRAS;
-- cold temperature ``T_c = T0 * exp(g u + d_T L)``, where ``L`` = 1 for a galaxy with only a
-  25 um upper limit, 0 for a detection;
-- the cold component's share of S100 is ``f = f_max * logistic(a0 + a1 u + d_f L)``, where
-  ``f_max`` is the largest share that leaves a physical warm remainder (the remainder's
-  60/100 colour reaches that of a ``sed.T_WARM_MAX_K`` greybody);
+- luminosity variable ``ell = log10(nu L_nu(60 um) / 1e10 L_sun)`` (:func:`log_lum60`;
+  ``ell = 0`` when the distance is unknown);
+- cold temperature ``T_c = T0 * exp(g u + d_T L + h_T ell)``, where ``L`` = 1 for a galaxy
+  with only a 25 um upper limit, 0 for a detection;
+- the cold component's share of S100 is ``f = f_max * logistic(a0 + a1 u + d_f L + h_f
+  ell)``, where ``f_max`` is the largest share that leaves a physical warm remainder (the
+  remainder's 60/100 colour reaches that of a ``sed.T_WARM_MAX_K`` greybody);
 - the warm component takes the rest of S60 and S100 exactly (its temperature from the
   remainder's 60/100 ratio). A galaxy colder than its own cold component (S60/S100 at or
   below the cold colour) is one greybody at its own 60/100 temperature.
 
-S25 enters only through ``L``: the 25 um flux of a galaxy is dominated by small hot grains
-that carry no information on the cold dust, while whether it was detected at all does
-(undetected galaxies are the colder, more diffuse ones). So a 25 um upper limit gets a
-central prediction and an uncertainty like any other galaxy.
+S25 enters only through ``L``, and the shipped fit holds ``d_T = d_f = 0``
+(:data:`DEFAULT_FIXED`): once the luminosity is in the model, whether a galaxy was detected
+at 25 um adds nothing (in a nearby sample it mostly marks the faint, low-luminosity
+galaxies; in a deeper one the survey's depth). A 25 um upper limit gets a central
+prediction and an uncertainty like any other galaxy.
 
-Parameters ``theta = (beta, ln T0, g, d_T, a0, a1, d_f, ln sigma_amp, ln sigma_shape)``
-are fitted by maximum likelihood (:func:`fit_params`) to measured submm fluxes: per galaxy
-the vector of ``ln(measured / predicted)`` over the bands it has is Gaussian with a
-covariance made of the measurement errors, the IRAS 60/100 um errors propagated through
-the model (shared by all bands of a galaxy) and an intrinsic scatter (``sigma_amp``, common
-to the bands of a galaxy; ``sigma_shape``, independent per band). The same covariance gives
+Parameters ``theta`` (order :data:`PARAM_NAMES`: beta, ln T0, g, d_T, a0, a1, d_f,
+ln sigma_amp, ln sigma_shape, h_T, h_f, kappa) are fitted by maximum likelihood
+(:func:`fit_params`) to measured submm fluxes: per galaxy the vector of
+``ln(measured / predicted)`` over the bands it has is Gaussian with a covariance made of
+the measurement errors, the IRAS 60/100 um errors propagated through the model (shared by
+all bands of a galaxy) and an intrinsic scatter (``sigma_amp``, common to the bands of a
+galaxy; ``sigma_shape``, independent per band). ``kappa`` (``aperture_per_arcmin``) is a
+term of the training data, not of the SED: the quoted IRAS fluxes of a galaxy of extent
+``a`` arcmin miss a fraction of its emission, its total flux being ``exp(kappa a)`` times
+more; a point source (every catalogue calibrator) has ``a = 0``. The same covariance gives
 the prediction's uncertainty (:func:`predict_sigma_ln`).
 
 The shipped parameters (``catalog/data/sed_calibrated.toml``, written by
@@ -55,11 +62,20 @@ PARAM_NAMES = (
     "share_s25_limit",
     "ln_sigma_amp",
     "ln_sigma_shape",
+    "t_lum",
+    "share_lum",
+    "aperture_per_arcmin",
 )
 #: Starting point of every fit (fixed, so a cross-validation fold never starts from a
 #: solution that saw its held-out galaxies): the 2003 model's beta and T_c, no colour
-#: dependence, an even cold share, 14 % intrinsic scatter.
-THETA_START = np.array([2.0, np.log(sed.T_COLD_K), 0.0, 0.0, 0.0, 0.0, 0.0, -2.0, -2.0])
+#: or luminosity dependence, an even cold share, 14 % intrinsic scatter.
+THETA_START = np.array(
+    [2.0, np.log(sed.T_COLD_K), 0.0, 0.0, 0.0, 0.0, 0.0, -2.0, -2.0, 0.0, 0.0, 0.0]
+)
+#: Parameters the shipped fit holds at their start value (0): with the luminosity terms in
+#: the model, the 25 um-limit offsets fit to ~0 and do not raise the cross-validated
+#: likelihood (docs/sed.md); they stay available for comparison (``fit_params(fixed=())``).
+DEFAULT_FIXED = ("t_s25_limit", "share_s25_limit")
 #: Floor of the intrinsic scatters (natural log): keeps the likelihood finite when the
 #: measurement errors already explain the scatter.
 LN_SIGMA_FLOOR = -7.0
@@ -67,6 +83,14 @@ LN_SIGMA_FLOOR = -7.0
 #: likelihood (its log-determinant share is removed exactly).
 _VAR_MISSING = 1e6
 _T_REF_K = 30.0
+#: Reference luminosity of the luminosity descriptor ``ell`` (nu L_nu at 60 um, L_sun):
+#: a typical PSCz galaxy (S60 ~ 1 Jy at ~100 Mpc), so ``ell = 0`` is the catalogue's own
+#: population and the value taken when a galaxy's distance is unknown.
+L60_REF_LSUN = 1e10
+_MPC_M = 3.0856775814913673e22
+_LSUN_W = 3.828e26
+#: Flat Lambda-CDM used to turn a redshift into a luminosity distance (H0 in km/s/Mpc).
+H0_KMS_MPC, OMEGA_M = 70.0, 0.3
 _EPS = 1e-5
 _NU60, _NU100 = sed.IRAS_NU_HZ[60], sed.IRAS_NU_HZ[100]
 
@@ -163,7 +187,38 @@ def _shape(nu_hz, t_k, beta):
     return np.exp(sed._log_shape(nu_hz, 1.0 / t_k, beta))
 
 
-def components(theta, s60, s100, s25_limit, z=0.0) -> CalibratedFit:
+def luminosity_distance_mpc(z) -> np.ndarray:
+    """Luminosity distance (Mpc) of redshift ``z`` in a flat Lambda-CDM (H0 = 70, Om = 0.3).
+
+    Examples
+    --------
+    >>> round(float(luminosity_distance_mpc(0.05)), 0)
+    221.0
+    """
+    from scipy.integrate import cumulative_trapezoid
+
+    z = np.asarray(z, float)
+    zmax = max(float(np.nanmax(z, initial=0.0)), 1e-6)
+    grid = np.linspace(0.0, zmax, 2001)
+    inv_e = 1.0 / np.sqrt(OMEGA_M * (1 + grid) ** 3 + 1 - OMEGA_M)
+    dc = cumulative_trapezoid(inv_e, grid, initial=0.0) * sed.C_LIGHT / 1e3 / H0_KMS_MPC
+    return (1 + z) * np.interp(z, grid, dc)
+
+
+def log_lum60(s60_jy, dist_mpc) -> np.ndarray:
+    """Luminosity descriptor ``ell = log10(nu L_nu(60 um) / L60_REF_LSUN)``.
+
+    ``s60_jy`` is the quoted IRAS 60 um flux (Jy), ``dist_mpc`` the luminosity distance
+    (Mpc); NaN where either is missing or not positive (the model then takes ``ell = 0``).
+    """
+    s60, d = np.asarray(s60_jy, float), np.asarray(dist_mpc, float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lum = 4 * np.pi * (d * _MPC_M) ** 2 * sed.IRAS_NU_HZ[60] * s60 * 1e-26 / _LSUN_W
+        ok = np.isfinite(lum) & (lum > 0)
+        return np.where(ok, np.log10(np.where(ok, lum, 1.0) / L60_REF_LSUN), np.nan)
+
+
+def components(theta, s60, s100, s25_limit, z=0.0, log_lum=np.nan) -> CalibratedFit:
     """Warm and cold components of the model ``theta`` for each galaxy (vectorised).
 
     Parameters
@@ -176,6 +231,8 @@ def components(theta, s60, s100, s25_limit, z=0.0) -> CalibratedFit:
         True where S25 is only an upper limit.
     z : float or array_like
         Redshift (0 for nearby galaxies).
+    log_lum : float or array_like
+        Luminosity descriptor (:func:`log_lum60`); NaN (unknown distance) counts as 0.
 
     Returns
     -------
@@ -183,24 +240,26 @@ def components(theta, s60, s100, s25_limit, z=0.0) -> CalibratedFit:
     """
     th = theta.theta if isinstance(theta, CalibratedParams) else np.asarray(theta, float)
     beta, ln_t0, g, d_t, a0, a1, d_f = (float(v) for v in th[:7])
-    s60, s100, lim, z = np.broadcast_arrays(
+    h_t, h_f = float(th[9]), float(th[10])
+    s60, s100, lim, z, ell = np.broadcast_arrays(
         np.asarray(s60, float), np.asarray(s100, float), np.asarray(s25_limit, bool),
-        np.asarray(z, float),
+        np.asarray(z, float), np.asarray(log_lum, float),
     )  # fmt: skip
     lim = lim.astype(float)
+    ell = np.where(np.isfinite(ell), ell, 0.0)
     zz = 1.0 + np.where(np.isfinite(z), z, 0.0)
     good = np.isfinite(s60) & np.isfinite(s100) & (s60 > 0) & (s100 > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(good, s60 / s100, np.nan)
         t_star, ok_star = sed.temperature_from_ratio(r, _NU60, _NU100, 2.0)
         u = np.log(np.where(ok_star, t_star, _T_REF_K) * zz / _T_REF_K)
-        tc = np.exp(ln_t0 + g * u + d_t * lim) / zz
+        tc = np.exp(ln_t0 + g * u + d_t * lim + h_t * ell) / zz
         tc = np.clip(tc, sed.T_MIN_K, sed.T_WARM_MAX_K / 2)
         rc = _shape(_NU60, tc, beta) / _shape(_NU100, tc, beta)
         t_max = sed.T_WARM_MAX_K / zz
         rmax = _shape(_NU60, t_max, beta) / _shape(_NU100, t_max, beta)
         f_max = np.clip((rmax - r) / (rmax - rc), 0.0, 1.0)
-        f = f_max / (1.0 + np.exp(-(a0 + a1 * u + d_f * lim)))
+        f = f_max / (1.0 + np.exp(-(a0 + a1 * u + d_f * lim + h_f * ell)))
         # A galaxy as cold as (or colder than) its cold component: one greybody.
         cold_only = good & (r <= rc)
         t_own, ok_own = sed.temperature_from_ratio(r, _NU60, _NU100, beta)
@@ -225,17 +284,20 @@ def components(theta, s60, s100, s25_limit, z=0.0) -> CalibratedFit:
     )
 
 
-def predict_jy(theta, nu_hz, s60, s100, s25_limit, z=0.0) -> np.ndarray:
+def predict_jy(theta, nu_hz, s60, s100, s25_limit, z=0.0, log_lum=np.nan) -> np.ndarray:
     """Predicted flux densities (Jy), shape ``(len(nu_hz), n_sources)``."""
-    fit = components(theta, s60, s100, s25_limit, z)
+    fit = components(theta, s60, s100, s25_limit, z, log_lum)
     return np.stack([fit.predict_jy(nu) for nu in np.atleast_1d(nu_hz)])
 
 
-def _log_jacobian(theta, nu_hz, s60, s100, lim, z, p):
-    """d ln S_nu / d ln S60 and d ln S100 (finite differences), shapes like ``p``."""
+def _log_jacobian(theta, nu_hz, s60, s100, lim, z, p, ell=np.nan):
+    """d ln S_nu / d ln S60 and d ln S100 (finite differences), shapes like ``p``.
+
+    ``ell`` is held fixed: the distance, not the flux error, dominates its uncertainty.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
-        p60 = predict_jy(theta, nu_hz, s60 * (1 + _EPS), s100, lim, z)
-        p100 = predict_jy(theta, nu_hz, s60, s100 * (1 + _EPS), lim, z)
+        p60 = predict_jy(theta, nu_hz, s60 * (1 + _EPS), s100, lim, z, ell)
+        p100 = predict_jy(theta, nu_hz, s60, s100 * (1 + _EPS), lim, z, ell)
         return np.log(p60 / p) / np.log1p(_EPS), np.log(p100 / p) / np.log1p(_EPS)
 
 
@@ -244,7 +306,7 @@ def _sigmas(theta):
     return np.exp(np.maximum(th[7:9], LN_SIGMA_FLOOR))
 
 
-def predict_sigma_ln(theta, nu_hz, s60, s100, e60, e100, s25_limit, z=0.0):
+def predict_sigma_ln(theta, nu_hz, s60, s100, e60, e100, s25_limit, z=0.0, log_lum=np.nan):
     """Central prediction (Jy) and its 1-sigma uncertainty in ln S, per band and source.
 
     The uncertainty combines the IRAS 60/100 um errors propagated through the model and
@@ -255,8 +317,8 @@ def predict_sigma_ln(theta, nu_hz, s60, s100, e60, e100, s25_limit, z=0.0):
     pred, sigma_ln : ndarray, shape (n_bands, n_sources)
     """
     s60, s100 = np.asarray(s60, float), np.asarray(s100, float)
-    p = predict_jy(theta, nu_hz, s60, s100, s25_limit, z)
-    j60, j100 = _log_jacobian(theta, nu_hz, s60, s100, s25_limit, z, p)
+    p = predict_jy(theta, nu_hz, s60, s100, s25_limit, z, log_lum)
+    j60, j100 = _log_jacobian(theta, nu_hz, s60, s100, s25_limit, z, p, log_lum)
     sa, ss = _sigmas(theta)
     with np.errstate(divide="ignore", invalid="ignore"):
         var = (j60 * np.abs(e60) / s60) ** 2 + (j100 * np.abs(e100) / s100) ** 2 + sa**2 + ss**2
@@ -269,7 +331,11 @@ class FitSample:
     """Galaxies with IRAS and measured submm fluxes, the input of :func:`fit_params`.
 
     ``meas_jy`` / ``err_jy`` have shape ``(n_bands, n_galaxies)``; a band a galaxy lacks
-    is NaN. ``ids`` name the galaxies (the cross-validation tracks them).
+    is NaN. ``ids`` name the galaxies (the cross-validation tracks them). Optional:
+    ``log_lum`` (:func:`log_lum60`), ``size_arcmin`` (the extent of a training galaxy
+    whose quoted IRAS fluxes miss extended emission; NaN or 0 for a point source) and
+    ``non_thermal`` (True where the submm fluxes carry non-dust emission: such galaxies
+    are predicted and scored but never fitted).
     """
 
     ids: np.ndarray
@@ -282,6 +348,16 @@ class FitSample:
     z: np.ndarray
     meas_jy: np.ndarray
     err_jy: np.ndarray
+    log_lum: np.ndarray | None = None
+    size_arcmin: np.ndarray | None = None
+    non_thermal: np.ndarray | None = None
+
+    def __post_init__(self):
+        for name in ("log_lum", "size_arcmin"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(self.ids.shape, np.nan))
+        if self.non_thermal is None:
+            object.__setattr__(self, "non_thermal", np.zeros(self.ids.shape, bool))
 
     def __len__(self) -> int:
         return int(self.ids.size)
@@ -293,6 +369,8 @@ class FitSample:
             ids=self.ids[idx], nu_hz=self.nu_hz, s60=self.s60[idx], s100=self.s100[idx],
             e60=self.e60[idx], e100=self.e100[idx], s25_limit=self.s25_limit[idx],
             z=self.z[idx], meas_jy=self.meas_jy[:, idx], err_jy=self.err_jy[:, idx],
+            log_lum=self.log_lum[idx], size_arcmin=self.size_arcmin[idx],
+            non_thermal=self.non_thermal[idx],
         )  # fmt: skip
 
 
@@ -308,14 +386,16 @@ def neg_log_likelihood(theta, sample: FitSample) -> float:
     m, em = sample.meas_jy, sample.err_jy
     good = np.isfinite(m) & (m > 0) & np.isfinite(em) & (em >= 0)
     with np.errstate(all="ignore"):
-        p = predict_jy(th, sample.nu_hz, sample.s60, sample.s100, sample.s25_limit, sample.z)
-        j60, j100 = _log_jacobian(
-            th, sample.nu_hz, sample.s60, sample.s100, sample.s25_limit, sample.z, p
-        )
+        args = (sample.nu_hz, sample.s60, sample.s100, sample.s25_limit, sample.z)
+        p = predict_jy(th, *args, sample.log_lum)
+        j60, j100 = _log_jacobian(th, *args, p, sample.log_lum)
         sa, ss = _sigmas(th)
         a = (j60 * sample.e60 / sample.s60).T  # (n, bands)
         b = (j100 * sample.e100 / sample.s100).T
-        r = np.where(good, np.log(m / p), 0.0).T
+        # The training galaxies' quoted IRAS fluxes miss the extended emission of large
+        # galaxies: their total (and so submm) flux is exp(kappa * size) times more.
+        size = np.where(np.isfinite(sample.size_arcmin), sample.size_arcmin, 0.0)
+        r = np.where(good, np.log(m / p) - th[11] * size, 0.0).T
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(a[good.T]))
                 and np.all(np.isfinite(b[good.T]))):  # fmt: skip
             return float("inf")
@@ -335,7 +415,9 @@ def neg_log_likelihood(theta, sample: FitSample) -> float:
     return val if np.isfinite(val) else float("inf")
 
 
-def fit_params(sample: FitSample, *, start=None, max_evals: int = 6000) -> CalibratedParams:
+def fit_params(
+    sample: FitSample, *, start=None, max_evals: int = 8000, fixed=DEFAULT_FIXED
+) -> CalibratedParams:
     """Maximum-likelihood parameters for ``sample`` (Nelder-Mead, restarted once).
 
     Parameters
@@ -346,6 +428,10 @@ def fit_params(sample: FitSample, *, start=None, max_evals: int = 6000) -> Calib
         Starting ``theta``; default :data:`THETA_START` (fixed, data-independent).
     max_evals : int
         Likelihood evaluations per Nelder-Mead run.
+    fixed : iterable of str
+        Parameters held at their ``start`` value (names of ``PARAM_NAMES``; default
+        :data:`DEFAULT_FIXED`): fits a member of the family, e.g. ``()`` for all of them,
+        or add ``"t_lum", "share_lum"`` for a model without the luminosity terms.
 
     Returns
     -------
@@ -358,20 +444,38 @@ def fit_params(sample: FitSample, *, start=None, max_evals: int = 6000) -> Calib
     """
     from scipy.optimize import minimize
 
+    n_non_thermal = int(np.sum(sample.non_thermal))
+    if n_non_thermal:
+        sample = sample.subset(np.flatnonzero(~sample.non_thermal))
     if len(sample) < len(PARAM_NAMES):
         raise InputError(
             f"calibrated SED fit: got {len(sample)} galaxies; expected at least "
             f"{len(PARAM_NAMES)} (one per parameter)"
         )
-    x = np.array(THETA_START if start is None else start, float)
+    full = np.array(THETA_START if start is None else start, float)
+    unknown = sorted(set(fixed) - set(PARAM_NAMES))
+    if unknown:
+        raise InputError(
+            f"calibrated SED fit: fixed parameter(s) {', '.join(unknown)}; expected names "
+            f"of {', '.join(PARAM_NAMES)}"
+        )
+    free = np.array([k not in set(fixed) for k in PARAM_NAMES])
+
+    def nll(x):
+        th = full.copy()
+        th[free] = x
+        return neg_log_likelihood(th, sample)
+
+    x = full[free]
     # fatol 1e-4 in ln L: far below any difference the data can tell apart.
     opts = {"maxiter": max_evals, "maxfev": max_evals, "xatol": 1e-4, "fatol": 1e-4}
     best = None
     for _ in range(2):  # a restart from the first optimum escapes a collapsed simplex
-        res = minimize(neg_log_likelihood, x, args=(sample,), method="Nelder-Mead", options=opts)
+        res = minimize(nll, x, method="Nelder-Mead", options=opts)
         x = res.x
         best = res
-    theta = np.asarray(best.x, float)
+    theta = full.copy()
+    theta[free] = np.asarray(best.x, float)
     # Below the floor a scatter has no effect on the likelihood: store the floor.
     theta[7:9] = np.maximum(theta[7:9], LN_SIGMA_FLOOR)
     good = np.isfinite(sample.meas_jy) & (sample.meas_jy > 0)
@@ -379,7 +483,11 @@ def fit_params(sample: FitSample, *, start=None, max_evals: int = 6000) -> Calib
         "n_galaxies": len(sample),
         "n_measurements": int(good.sum()),
         "neg_log_likelihood": float(best.fun),
+        "n_evaluations": int(best.nfev),
+        "n_excluded_non_thermal": n_non_thermal,
     }
+    if fixed:
+        meta["fixed"] = ", ".join(k for k in PARAM_NAMES if k in set(fixed))
     return CalibratedParams(theta, meta)
 
 
@@ -389,7 +497,9 @@ class CrossValidation:
 
     ``pred_jy`` has the shape of ``sample.meas_jy``; ``fold`` gives each galaxy's fold;
     ``trained_on[k]`` are the ids of the galaxies fold ``k``'s model was fitted on;
-    ``params[k]`` that model.
+    ``params[k]`` that model; ``held_out_nll[k]`` minus the log-likelihood of fold ``k``'s
+    galaxies under it (their sum scores a model family on unseen galaxies). The
+    predictions include the aperture term ``exp(aperture_per_arcmin * size_arcmin)``.
     """
 
     pred_jy: np.ndarray
@@ -397,6 +507,7 @@ class CrossValidation:
     fold: np.ndarray
     trained_on: list
     params: list
+    held_out_nll: list = field(default_factory=list)
 
 
 def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_params):
@@ -417,15 +528,18 @@ def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_para
     fold[rng.permutation(n)] = np.arange(n) % int(k)
     pred = np.full(sample.meas_jy.shape, np.nan)
     sig = np.full(sample.meas_jy.shape, np.nan)
-    trained, params = [], []
+    trained, params, nll = [], [], []
     for j in range(int(k)):
         train, test = np.flatnonzero(fold != j), np.flatnonzero(fold == j)
         tr = sample.subset(train)
         p = fit(tr)
         te = sample.subset(test)
         pj, sj = predict_sigma_ln(p, sample.nu_hz, te.s60, te.s100, te.e60, te.e100,
-                                  te.s25_limit, te.z)  # fmt: skip
+                                  te.s25_limit, te.z, te.log_lum)  # fmt: skip
+        size = np.where(np.isfinite(te.size_arcmin), te.size_arcmin, 0.0)
+        pj = pj * np.exp(p.theta[11] * size)
+        nll.append(neg_log_likelihood(p.theta, te))
         pred[:, test], sig[:, test] = pj, sj
         trained.append(tr.ids.copy())
         params.append(p)
-    return CrossValidation(pred, sig, fold, trained, params)
+    return CrossValidation(pred, sig, fold, trained, params, nll)

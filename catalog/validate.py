@@ -15,7 +15,12 @@ Models: ``paper`` (the 2003 two-component model, beta = 2, T_c = 20.9 K, exact s
 S25/S60/S100, warm-only fallback for a 25 um limit) and ``calibrated``
 (:mod:`catalog.sed_calibrated`). The calibrated model is scored honestly: on DustPedia by
 k-fold cross-validation (every galaxy predicted by a model fitted without it), on H-ATLAS
-by a model fitted on all of DustPedia (H-ATLAS takes no part in any fit).
+by a model fitted on all of DustPedia (H-ATLAS takes no part in any fit). Its inputs
+beyond the IRAS fluxes: the luminosity distance (DustPedia ``dist``; H-ATLAS from ``z``),
+the DustPedia aperture semi-major axis (``semimaj_arcsec``; the H-ATLAS galaxies are point
+sources to IRAS), and, for the fit only, the DustPedia 143 GHz flux (``Planck_2100``):
+a galaxy with more 143 GHz emission than any dust spectrum through its 353 GHz flux is
+radio-loud and is not fitted (:func:`non_thermal_143`).
 
 Usable galaxy: S60 and S100 positive with S/N >= 3 (like the catalogue's "not an upper
 limit" rule); S25 positive with S/N >= 3 is a detection, anything else is a 25 um upper
@@ -181,9 +186,13 @@ def _iras_cc_keys(fluxes, t_cold_k, pred_fn, meas) -> dict:
 class _Set:
     """One measured set: IRAS fluxes and errors (Jy), redshift, measured bands (Jy)."""
 
-    def __init__(self, name, path, ids, v, e, z, meas, err, columns, nu_hz):
+    def __init__(self, name, path, ids, v, e, z, meas, err, columns, nu_hz, dist_mpc,
+                 size_arcmin=None):  # fmt: skip
         self.name, self.path, self.ids = name, path, ids
         self.v, self.e, self.z = v, e, z
+        self.dist_mpc = dist_mpc
+        self.size_arcmin = np.full(len(z), np.nan) if size_arcmin is None else size_arcmin
+        self.non_thermal = np.zeros(len(z), bool)
         self.meas, self.err, self.columns, self.nu_hz = meas, err, columns, nu_hz
 
     @property
@@ -205,6 +214,8 @@ class _Set:
             ids=np.asarray(self.ids)[idx], nu_hz=np.asarray(self.nu_hz, float),
             s60=v[60][idx], s100=v[100][idx], e60=e[60][idx], e100=e[100][idx],
             s25_limit=~_detected(v[25], e[25])[idx], z=self.z[idx], meas_jy=meas, err_jy=err,
+            log_lum=cal.log_lum60(v[60][idx], self.dist_mpc[idx]),
+            size_arcmin=self.size_arcmin[idx], non_thermal=self.non_thermal[idx],
         )  # fmt: skip
         return sample, idx
 
@@ -226,14 +237,47 @@ def load_dustpedia(path) -> _Set:
             else np.full(n, np.nan)
         )
     ids = df["name"].astype(str).to_numpy() if "name" in df.columns else np.arange(n).astype(str)
-    return _Set(
+    # Distances (Mpc) give the luminosity descriptor of the calibrated model; without the
+    # column it takes its reference value.
+    dist, size = (
+        pd.to_numeric(df[c], errors="coerce").to_numpy(float) / scale
+        if c in df.columns
+        else np.full(n, np.nan)
+        for c, scale in (("dist", 1.0), ("semimaj_arcsec", 60.0))
+    )
+    ds = _Set(
         "dustpedia", path, ids,
         {b: df[f"IRAS_{b}"].to_numpy() for b in (25, 60, 100)},
         {b: df[f"IRAS_{b}_err"].to_numpy() for b in (25, 60, 100)},
         np.zeros(n),
         {f: df[c].to_numpy() for f, c in DUSTPEDIA_PLANCK.items()},
-        err_of, dict(DUSTPEDIA_PLANCK), [int(f) * 1e9 for f in DUSTPEDIA_PLANCK],
+        err_of, dict(DUSTPEDIA_PLANCK), [int(f) * 1e9 for f in DUSTPEDIA_PLANCK], dist, size,
     )  # fmt: skip
+    if {"Planck_2100", "Planck_2100_err"} <= set(df.columns):
+        s143, e143 = (pd.to_numeric(df[c], errors="coerce").to_numpy(float)
+                      for c in ("Planck_2100", "Planck_2100_err"))  # fmt: skip
+        ds.non_thermal = non_thermal_143(s143, e143, ds.meas["353"])
+    return ds
+
+
+#: Flattest dust spectrum allowed from 353 to 143 GHz: a beta = 1 greybody at 10 K (colder
+#: or flatter than any galaxy's dust); more 143 GHz flux than that is synchrotron or free-free.
+R143_353_DUST_MAX = float(
+    sed.greybody_jy(143e9, 1.0, 10.0, 1.0) / sed.greybody_jy(353e9, 1.0, 10.0, 1.0)
+)
+
+
+def non_thermal_143(s143, e143, s353):
+    """True where the 143 GHz flux exceeds any dust spectrum through S353 by > 2 sigma.
+
+    Such galaxies (radio-loud AGN: Cen A, M87, ...) have submm fluxes that a dust model
+    cannot predict; the calibrated model is not fitted on them (they are still scored).
+    """
+    with np.errstate(invalid="ignore"):
+        return np.asarray(
+            _detected(s143, e143) & np.isfinite(s353)
+            & (s143 - 2.0 * e143 > R143_353_DUST_MAX * s353)
+        )  # fmt: skip
 
 
 def load_hatlas(path) -> _Set:
@@ -256,7 +300,7 @@ def load_hatlas(path) -> _Set:
         {b: df[f"IRAS_E{b}"].to_numpy() * mjy for b in (25, 60, 100)},
         np.where(np.isfinite(z), z, 0.0),
         {"857": df["HAT_S350"].to_numpy() * mjy}, {"857": e350}, {"857": "HAT_S350"},
-        [SPIRE_350_NU_HZ],
+        [SPIRE_350_NU_HZ], cal.luminosity_distance_mpc(np.where(np.isfinite(z), z, np.nan)),
     )  # fmt: skip
 
 
@@ -345,7 +389,7 @@ def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fi
     )
     full = fit(sample)
     hs, hidx = ha.fit_sample()
-    pred_h = cal.predict_jy(full, hs.nu_hz, hs.s60, hs.s100, hs.s25_limit, hs.z)
+    pred_h = cal.predict_jy(full, hs.nu_hz, hs.s60, hs.s100, hs.s25_limit, hs.z, hs.log_lum)
     h_rows, h_plots = _calibrated_rows(
         ha, pred_h, hidx, "independent test: model fitted on all DustPedia galaxies"
     )
@@ -545,9 +589,11 @@ def run_validation(
         report["sets"] += c_rows
         report["calibrated"] = info
         report["criteria"]["calibrated"] = (
-            "calibrated: cold share and temperature following the IRAS colour, maximum "
-            f"likelihood; DustPedia scored by {k_folds}-fold cross-validation, H-ATLAS by "
-            "the model fitted on all DustPedia galaxies (no H-ATLAS galaxy in any fit)"
+            "calibrated: cold share and temperature following the IRAS colour and the 60 um "
+            "luminosity, maximum likelihood; DustPedia scored by "
+            f"{k_folds}-fold cross-validation, H-ATLAS by the model fitted on all DustPedia "
+            "galaxies (no H-ATLAS galaxy in any fit; galaxies with non-thermal 143 GHz "
+            "emission scored but not fitted)"
         )
         report["decision"] = decide(report["sets"])
         c_plots = (cd_plots, ch_plots)

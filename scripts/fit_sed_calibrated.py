@@ -40,12 +40,15 @@ def main(argv=None) -> int:
     meta = {
         "sample": "DustPedia combined photometry 2.2 (Clark et al. 2018, A&A 609, A37): "
         "galaxies with IRAS 60 and 100 um at S/N >= 3; measured Planck 857/545/353 GHz "
-        "(columns Planck_350/550/850 and their errors)",
+        "(columns Planck_350/550/850 and their errors); distances (dist) for the 60 um "
+        "luminosity, aperture semi-major axes (semimaj_arcsec) for the IRAS aperture term; "
+        "galaxies with non-thermal 143 GHz emission (Planck_2100) not fitted",
         "source_url": spec.url,
         "source_sha256": spec.sha256,
         "method": "maximum likelihood (Nelder-Mead from a fixed start, restarted once); per "
         "galaxy ln(measured/predicted) Gaussian with measurement errors, IRAS 60/100 um "
-        "errors propagated through the model, intrinsic scatter (amplitude + per band)",
+        "errors propagated through the model, intrinsic scatter (amplitude + per band); "
+        "held at 0: " + ", ".join(cal.DEFAULT_FIXED),
         "script": "scripts/fit_sed_calibrated.py",
         "fitted_utc": dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         **params.meta,

@@ -12,7 +12,8 @@ from catalog.errors import InputError
 
 NUS = np.array([857e9, 545e9, 353e9])
 #: A model unlike the shipped one and unlike the fit's starting point.
-TRUE = np.array([1.7, np.log(22.0), 0.8, -0.15, 0.5, 3.0, -1.0, np.log(0.08), np.log(0.10)])
+TRUE = np.array([1.7, np.log(22.0), 0.8, -0.15, 0.5, 3.0, -1.0, np.log(0.08), np.log(0.10),
+                 0.15, 1.0, 0.04])  # fmt: skip
 
 
 def _galaxies(n, seed, theta=TRUE, e_iras=0.05, e_meas=0.05, bands_missing=0.2):
@@ -21,7 +22,11 @@ def _galaxies(n, seed, theta=TRUE, e_iras=0.05, e_meas=0.05, bands_missing=0.2):
     s100 = 10 ** rng.uniform(-0.5, 1.5, n)
     s60 = s100 * 10 ** rng.uniform(-0.6, -0.05, n)
     lim = rng.random(n) < 0.3
-    true_pred = cal.predict_jy(theta, NUS, s60, s100, lim)
+    ell = rng.uniform(-1.5, 1.0, n)
+    # a third of the galaxies are extended (0.5-8 arcmin): their total flux is exp(kappa a)
+    # times what the quoted IRAS fluxes imply
+    size = np.where(rng.random(n) < 1 / 3, rng.uniform(0.5, 8.0, n), 0.0)
+    true_pred = cal.predict_jy(theta, NUS, s60, s100, lim, 0.0, ell) * np.exp(theta[11] * size)
     assert np.isfinite(true_pred).all()
     sa, ss = np.exp(theta[7:9])
     meas = true_pred * np.exp(sa * rng.standard_normal(n) + ss * rng.standard_normal((3, n)))
@@ -32,7 +37,7 @@ def _galaxies(n, seed, theta=TRUE, e_iras=0.05, e_meas=0.05, bands_missing=0.2):
     return cal.FitSample(
         ids=np.array([f"g{i}" for i in range(n)]), nu_hz=NUS, s60=obs60, s100=obs100,
         e60=e_iras * s60, e100=e_iras * s100, s25_limit=lim, z=np.zeros(n), meas_jy=meas,
-        err_jy=e_meas * np.abs(meas),
+        err_jy=e_meas * np.abs(meas), log_lum=ell, size_arcmin=size,
     )  # fmt: skip
 
 
@@ -71,9 +76,10 @@ def test_non_positive_or_impossible_colours_have_no_prediction():
     assert np.isnan(fit.predict_jy(857e9)[1:]).all()
 
 
+@pytest.mark.slow  # a 12-parameter fit of 800 galaxies: ~25 s CPU
 def test_fit_recovers_known_parameters():
     sample = _galaxies(800, seed=1)
-    got = cal.fit_params(sample).theta
+    got = cal.fit_params(sample, fixed=()).theta
     # tolerances: a few times the statistical error of 800 galaxies
     assert got[0] == pytest.approx(TRUE[0], abs=0.15)  # beta
     # T0 and the cold share trade off against each other (a warmer cold component with a
@@ -81,8 +87,10 @@ def test_fit_recovers_known_parameters():
     assert np.exp(got[1]) == pytest.approx(22.0, rel=0.15)  # T0
     assert got[2] == pytest.approx(TRUE[2], abs=0.25)  # T_c slope with colour
     assert got[3] == pytest.approx(TRUE[3], abs=0.08)  # T_c offset of 25 um limits
-    pred_true = cal.predict_jy(TRUE, NUS, sample.s60, sample.s100, sample.s25_limit)
-    pred_got = cal.predict_jy(got, NUS, sample.s60, sample.s100, sample.s25_limit)
+    assert got[9] == pytest.approx(TRUE[9], abs=0.08)  # T_c slope with luminosity
+    assert got[11] == pytest.approx(TRUE[11], abs=0.01)  # IRAS aperture term
+    args = (NUS, sample.s60, sample.s100, sample.s25_limit, 0.0, sample.log_lum)
+    pred_true, pred_got = cal.predict_jy(TRUE, *args), cal.predict_jy(got, *args)
     # the fitted SED agrees with the true one far better than the 10 % per-band scatter
     assert np.median(np.abs(np.log(pred_got / pred_true))) < 0.03
     assert np.exp(got[8]) == pytest.approx(0.10, abs=0.03)  # per-band intrinsic scatter
@@ -92,9 +100,10 @@ def test_fit_recovers_known_parameters():
 
 def test_prediction_uncertainty_matches_the_scatter_of_held_out_galaxies():
     train, test = _galaxies(500, seed=2), _galaxies(400, seed=3)
-    p = cal.fit_params(train)
+    p = cal.fit_params(train, fixed=())
     pred, sig = cal.predict_sigma_ln(p, NUS, test.s60, test.s100, test.e60, test.e100,
-                                     test.s25_limit)  # fmt: skip
+                                     test.s25_limit, 0.0, test.log_lum)  # fmt: skip
+    pred = pred * np.exp(p.theta[11] * test.size_arcmin)
     good = np.isfinite(test.meas_jy) & (test.meas_jy > 0)
     pull = np.log(test.meas_jy / pred)[good] / np.sqrt(
         sig[good] ** 2 + (test.err_jy / test.meas_jy)[good] ** 2
@@ -124,9 +133,46 @@ def test_cross_validation_never_scores_a_galaxy_with_a_model_that_saw_it():
         # and the held-out galaxies were predicted by fold j's model, not another one
         idx = np.flatnonzero(cv.fold == j)
         ref = cal.predict_jy(cv.params[j], NUS, sample.s60[idx], sample.s100[idx],
-                             sample.s25_limit[idx])  # fmt: skip
+                             sample.s25_limit[idx], 0.0, sample.log_lum[idx])  # fmt: skip
+        ref = ref * np.exp(cv.params[j].theta[11] * sample.size_arcmin[idx])
         np.testing.assert_allclose(cv.pred_jy[:, idx], ref, rtol=1e-12)
     assert np.isfinite(cv.pred_jy).all()
+
+
+def test_non_thermal_galaxies_are_never_fitted():
+    sample = _galaxies(60, seed=7)
+    flagged = np.zeros(len(sample), bool)
+    flagged[::10] = True
+    meas = sample.meas_jy.copy()
+    meas[:, flagged] *= 30.0  # synchrotron-dominated: no dust model predicts these
+    dirty = cal.FitSample(**{**sample.__dict__, "meas_jy": meas, "non_thermal": flagged})
+    # a short run suffices: the same galaxies must give the same run, converged or not
+    got = cal.fit_params(dirty, max_evals=300)
+    clean = cal.fit_params(sample.subset(np.flatnonzero(~flagged)), max_evals=300)
+    np.testing.assert_array_equal(got.theta, clean.theta)
+    assert got.meta["n_excluded_non_thermal"] == 6 and got.meta["n_galaxies"] == 54
+    with pytest.raises(InputError, match="fixed parameter"):
+        cal.fit_params(sample, fixed=("no_such_parameter",))
+
+
+def test_luminosity_descriptor_against_astropy():
+    from astropy import constants as const
+    from astropy import units as u
+    from astropy.cosmology import FlatLambdaCDM
+
+    z = np.array([0.0, 0.01, 0.05, 0.19])
+    ref = FlatLambdaCDM(H0=70, Om0=0.3, Tcmb0=0).luminosity_distance(z).to_value(u.Mpc)
+    np.testing.assert_allclose(cal.luminosity_distance_mpc(z), ref, rtol=1e-5, atol=1e-9)
+    lum = (4 * np.pi * (100 * u.Mpc) ** 2 * (const.c / (60 * u.um)) * 2.5 * u.Jy).to(u.W)
+    want = np.log10((lum / (1e10 * u.L_sun)).to_value(u.dimensionless_unscaled))
+    assert cal.log_lum60(2.5, 100.0) == pytest.approx(want, abs=2e-3)  # L_sun conventions
+    assert np.isnan(cal.log_lum60([2.5, -1.0], [np.nan, 100.0])).all()
+    # an unknown luminosity is the reference one
+    s60, s100 = np.array([3.0]), np.array([6.0])
+    np.testing.assert_array_equal(
+        cal.predict_jy(TRUE, NUS, s60, s100, False, 0.0, np.nan),
+        cal.predict_jy(TRUE, NUS, s60, s100, False, 0.0, 0.0),
+    )
 
 
 def test_params_toml_round_trip_and_bad_files():
@@ -138,8 +184,8 @@ def test_params_toml_round_trip_and_bad_files():
     with pytest.raises(InputError, match="beta"):
         cal.load_params("[params]\nln_t0_k = 3.0\n")
     with pytest.raises(InputError, match="finite"):
-        cal.CalibratedParams(np.full(9, np.nan))
-    with pytest.raises(InputError, match="at least 9"):
+        cal.CalibratedParams(np.full(12, np.nan))
+    with pytest.raises(InputError, match="at least 12"):
         cal.fit_params(_galaxies(5, seed=0))
     with pytest.raises(InputError, match="folds"):
         cal.cross_validate(_galaxies(10, seed=0), k=1)
@@ -188,3 +234,29 @@ def test_predict_fluxes_calibrated_gives_central_values_and_errors_for_s25_limit
     assert (paper["s857_jy"][lim] < out["s857_jy"][lim]).mean() > 0.9
     with pytest.raises(InputError, match="--sed"):
         flux.predict_fluxes(df, sed_model="black_box")
+
+
+def test_predict_fluxes_calibrated_uses_the_pscz_velocity():
+    from catalog import flux
+
+    n = 6
+    s100 = np.linspace(1.0, 6.0, n)
+    df = pd.DataFrame({
+        "fnu_25": 0.1 * s100, "fnu_60": 0.4 * s100, "fnu_100": s100, "q_25": 1, "q_60": 3,
+        "q_100": 3, "class": "extragalactic",
+        "cz": [3000.0, 9000.0, 20000.0, np.nan, -50.0, 45000.0],
+    })  # fmt: skip
+    for b in (25, 60, 100):
+        df[f"e_fnu_{b}"] = 0.1 * df[f"fnu_{b}"]
+    out = flux.predict_fluxes(df, n_mc=0, sed_model="calibrated")
+    p = cal.load_params()
+    z = df["cz"].to_numpy() / 299792.458
+    known = np.isfinite(z) & (z > 0)
+    z = np.where(known, z, 0.0)
+    ell = np.where(known, cal.log_lum60(df["fnu_60"], cal.luminosity_distance_mpc(z)), np.nan)
+    ref = cal.predict_jy(p, [857e9], df["fnu_60"], df["fnu_100"], True, z, ell)[0]
+    np.testing.assert_allclose(out["s857_jy"], ref, rtol=1e-12)
+    # without a velocity: z = 0 and the reference luminosity
+    bare = flux.predict_fluxes(df.drop(columns="cz"), n_mc=0, sed_model="calibrated")
+    assert out["s857_jy"][3] == bare["s857_jy"][3] and out["s857_jy"][4] == bare["s857_jy"][4]
+    assert not np.allclose(out["s857_jy"][[0, 1, 2, 5]], bare["s857_jy"][[0, 1, 2, 5]])

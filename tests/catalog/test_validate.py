@@ -358,16 +358,19 @@ def _write_calibrated_sets(tmp_path, n_dp=120, n_ha=40):
         return s25, s60, s100, lim
 
     s25, s60, s100, lim = draw(n_dp, 0.0)
-    pred = cal.predict_jy(theta, [857e9, 545e9, 353e9], s60, s100, lim)
+    dist = rng.uniform(5.0, 40.0, n_dp)
+    pred = cal.predict_jy(theta, [857e9, 545e9, 353e9], s60, s100, lim, 0.0,
+                          cal.log_lum60(s60, dist))  # fmt: skip
     pred *= np.exp(0.05 * rng.standard_normal(pred.shape))
-    dp = pd.DataFrame({"name": [f"D{i}" for i in range(n_dp)]})
+    dp = pd.DataFrame({"name": [f"D{i}" for i in range(n_dp)], "dist": dist})
     for b, v in ((25, s25), (60, s60), (100, s100)):
         dp[f"IRAS_{b}"], dp[f"IRAS_{b}_err"] = v, np.where(v > 0, 0.02 * v, 0.05)
     for j, col in enumerate(("Planck_350", "Planck_550", "Planck_850")):
         dp[col], dp[f"{col}_err"] = pred[j], 0.02 * pred[j]
     z = rng.uniform(0.03, 0.1, n_ha)
     s25h, s60h, s100h, limh = draw(n_ha, z)
-    ph = cal.predict_jy(theta, [C / 350e-6], s60h, s100h, limh, z)[0]
+    ell_h = cal.log_lum60(s60h, cal.luminosity_distance_mpc(z))
+    ph = cal.predict_jy(theta, [C / 350e-6], s60h, s100h, limh, z, ell_h)[0]
     ha = pd.DataFrame({"z": z})
     for b, v in ((25, s25h), (60, s60h), (100, s100h)):
         ha[f"IRAS_S{b}"], ha[f"IRAS_E{b}"] = 1e3 * v, np.where(v > 0, 20 * v, 50.0)
@@ -460,6 +463,26 @@ def test_real_data_calibrated_held_out(real_calibrated):
     for k, v in real_calibrated["calibrated"]["params_all_dustpedia"].items():
         assert v == pytest.approx(shipped[k], abs=0.05), k
     assert isinstance(real_calibrated["decision"]["calibrated_wins"], bool)
+    # the independent test: 350 um of the H-ATLAS galaxies, which no fit saw
+    h = rows[("hatlas", "857", "calibrated")]
+    assert h["n"] > 300 and 0.8 < h["median_ratio"] < 1.25
+
+
+def test_non_thermal_143_flags_flat_spectra_not_dust():
+    from catalog import validate
+
+    def grey(nu, t, beta):
+        return (nu / 1e12) ** (3 + beta) / np.expm1(HK * nu / t)
+
+    s353 = np.array([grey(353e9, 20.0, 1.5), grey(353e9, 12.0, 1.2), 1.0, 1.0])
+    s143 = np.array([grey(143e9, 20.0, 1.5), grey(143e9, 12.0, 1.2), (143 / 353) ** -0.5,
+                     0.5])  # fmt: skip
+    e143 = np.array([0.01, 0.01, 0.01, 0.3]) * s143
+    e143[3] = 0.3  # a flat spectrum measured too poorly to tell (< 2 sigma excess)
+    got = validate.non_thermal_143(s143, e143, s353).tolist()
+    assert got == [False, False, True, False]
+    # the threshold is the flattest dust spectrum, cold beta = 1 dust: above any warmer one
+    assert validate.R143_353_DUST_MAX > grey(143e9, 20.0, 1.0) / grey(353e9, 20.0, 1.0)
 
 
 def test_shipped_checksums_match_the_local_copies(shared_data):
