@@ -51,3 +51,28 @@ def test_calibrated_build_uses_the_calibrated_model_for_galaxies_only(both):
 def test_unknown_sed_model_is_refused():
     with pytest.raises(InputError, match="--sed: got 'magic'"):
         build.build_catalog(sky="synthetic", out_dir=None, n_rows=100, sed="magic")
+
+
+def test_calibrated_build_passes_the_pscz_velocity(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from catalog.ingest import load_pscz
+
+    fix = Path(__file__).resolve().parent.parent / "data" / "vizier"
+    seen = []
+    real = build._predict_fluxes
+
+    def spy(df, *a, **k):
+        seen.append(df.copy())
+        return real(df, *a, **k)
+
+    monkeypatch.setattr(build, "_predict_fluxes", spy)
+    build.build_catalog(sky="iras", psc=fix / "psc_cds" / "ReadMe",
+                        pscz=fix / "vii_221_pscz.vot", out_dir=tmp_path, n_mc=10,
+                        sed="calibrated")  # fmt: skip
+    df = seen[0]
+    cz = load_pscz(fix / "vii_221_pscz.vot").set_index("pscz_id")["cz"]
+    gal = df["class"] == "extragalactic"
+    assert gal.sum() >= 1 and (~gal).sum() >= 1
+    np.testing.assert_array_equal(df.loc[gal, "cz"], cz.reindex(df.loc[gal, "pscz_id"]))
+    assert df.loc[~gal, "cz"].isna().all()
