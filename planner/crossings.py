@@ -234,34 +234,60 @@ def find_passages(
     (:mod:`planner.passages`); ``coarse_rings`` (default: from the trajectory's curvature)
     changes only the speed.
     """
+    return find_passages_and_pairs(
+        P,
+        Z,
+        target_rad,
+        reach_rad,
+        strategy=strategy,
+        coarse_rings=coarse_rings,
+        progress=progress,
+        task=task,
+    )[:4]
+
+
+def find_passages_and_pairs(
+    P, Z, target_rad, reach_rad, *, strategy=None, coarse_rings=None, progress=None, task=None
+):
+    """:func:`find_passages` plus the pair of rings of each passage.
+
+    Returns ``(src, ring, d, n_rings, ring2, bracketed)``; ``ring2`` and ``bracketed`` are
+    :func:`planner.passages.pair_rings` (the search has most of them at hand).
+    """
     c_lo, c_hi = passages.band(target_rad, reach_rad)
     if len(P) == 0:
         e = np.zeros(0, np.int64)
-        return e, e, np.zeros(0), e
+        return e, e, np.zeros(0), e, e, np.zeros(0, bool)
     motion = _ecliptic_motion(strategy, Z) if strategy is not None else None
     if motion is not None and coarse_rings is None:
         # chunks of sources: the closed form's work arrays stay small (memory follows
         # the passages found, not sources x revolutions)
         parts = []
         for s0 in range(0, len(P), ECLIPTIC_CHUNK):
-            part = passages.ecliptic_runs(
-                P[s0 : s0 + ECLIPTIC_CHUNK], Z, motion[0], motion[1], c_lo, c_hi
+            part = passages.ecliptic_passages(
+                P[s0 : s0 + ECLIPTIC_CHUNK], Z, motion[0], motion[1], c_lo, c_hi, target_rad
             )
             parts.append((part[0] + s0, *part[1:]))
             if progress is not None:
                 progress.advance(task, min(ECLIPTIC_CHUNK, len(P) - s0))
-        runs = tuple(np.concatenate(x) for x in zip(*parts, strict=True))
-    else:
-        m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
-        runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)
+        if len(parts) == 1:
+            src, first, last, ring, d, ring2, bracketed = parts[0]
+        else:
+            src, first, last, ring, d, ring2, bracketed = (
+                np.concatenate(x) for x in zip(*parts, strict=True)
+            )
+        return src, ring, d, last - first + 1, ring2, bracketed
+    m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
+    runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)
     src, first, last = runs[:3]
     ring, d = passages.best_rings(P, Z, *runs, target_rad, c_lo, c_hi)
-    return src, ring, d, last - first + 1
+    ring2, bracketed = passages.pair_rings(P, Z, src, ring, d, target_rad)
+    return src, ring, d, last - first + 1, ring2, bracketed
 
 
 def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, progress, task):
     """Passages of the catalogue rows ``rows`` with their pair, phase and step."""
-    src, k_b, d_b, n_rings = find_passages(
+    src, k_b, d_b, n_rings, k2, bracketed = find_passages_and_pairs(
         np.take(P, rows, axis=0),
         Z,
         target,
@@ -271,34 +297,14 @@ def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, 
         progress=progress,
         task=task,
     )
-    s_b = np.take(rows, src).astype(np.int64)
-    K = len(Z)
-    Ps = np.take(P, s_b, axis=0)
-
-    # The pair: the bracketing neighbour (sign change of D) or, for grazing passages, the
-    # neighbour of smaller |D|.
-    def d_at(k):
-        zk = np.take(Z, np.clip(k, 0, K - 1), axis=0)
-        return np.arccos(np.clip(np.einsum("ij,ij->i", Ps, zk), -1, 1)) - target
-
-    d_prev = np.where(k_b > 0, d_at(k_b - 1), np.nan)
-    d_next = np.where(k_b < K - 1, d_at(k_b + 1), np.nan)
-    br_prev = d_prev * d_b <= 0
-    br_next = d_next * d_b <= 0
-    bracketed = br_prev | br_next
-    prefer_next = np.where(
-        bracketed,
-        ~br_prev,
-        np.nan_to_num(np.abs(d_next), nan=np.inf) < np.nan_to_num(np.abs(d_prev), nan=np.inf),
-    )
-    k2 = np.where(prefer_next, k_b + 1, k_b - 1)
+    s_b = np.take(rows, src)
     ka = np.minimum(k_b, k2)
     n_pair, e1_pair, step_pair = frames
-    psi = geometry.fold_phase_rad(
-        np.arctan2(
-            np.einsum("ij,ij->i", Ps, np.take(n_pair, ka, axis=0)),
-            np.einsum("ij,ij->i", Ps, np.take(e1_pair, ka, axis=0)),
-        )
+    Ps = np.take(P, s_b, axis=0)
+    # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
+    psi = np.arctan2(
+        np.abs(np.einsum("ij,ij->i", Ps, np.take(n_pair, ka, axis=0))),
+        np.abs(np.einsum("ij,ij->i", Ps, np.take(e1_pair, ka, axis=0))),
     )
     step = np.take(step_pair, ka)
     return s_b, k_b, k2, d_b, n_rings, bracketed, psi, step
@@ -473,6 +479,7 @@ __all__ = [
     "REQUIRED_COLUMNS",
     "compute_crossings",
     "find_passages",
+    "find_passages_and_pairs",
     "with_coordinates",
     "phase_folded_rad",
     "require_columns",

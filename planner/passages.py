@@ -115,59 +115,198 @@ def _merge_touching(src, start, end, f_start, f_end):
 # --------------------------------------------------------------------------------------
 # runs: ecliptic closed form
 # --------------------------------------------------------------------------------------
+def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
+    """Runs of the closed form, end rings checked; with the root ring of each when asked.
+
+    Returns ``(src, first, last, f_first, f_last, x_root)``, sorted by source then ring,
+    not merged.  ``x_root`` (fractional ring where ``f = cos(target)`` on the run's arc) is
+    NaN where ``f`` is not monotone over the arc (the source's ``cos(beta)`` within the
+    band, or the arc reaching the far side of the spin axis) or when not asked for.
+    """
+    K = len(Z)
+    px, py = P[:, 0], P[:, 1]
+    cb = np.hypot(px, py)
+    idx = np.flatnonzero(cb >= c_lo - 1e-9)
+    if len(idx) < len(P):
+        cb = cb[idx]
+        px, py = np.take(px, idx), np.take(py, idx)
+    else:
+        px, py = px.copy(), py.copy()  # contiguous: gathered once per run below
+    lam = np.arctan2(py, px)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_out = np.arccos(np.clip(c_lo / cb, -1.0, 1.0))  # f >= c_lo  <=>  |dlam| <= a_out
+        a_in = np.arccos(np.clip(c_hi / cb, -1.0, 1.0))  # f <= c_hi  <=>  |dlam| >= a_in
+    zero = cb <= 0
+    if zero.any():
+        a_out[zero], a_in[zero] = np.pi, 0.0
+    two_pi = 2.0 * np.pi
+    phi0 = np.mod(lon0_rad - lam, two_pi)  # longitude offset at ring 0, in [0, 2 pi)
+    span = dlon_rad * (K - 1)
+    d_min, d_max = min(0.0, span), two_pi + max(0.0, span)
+    m = np.arange(np.ceil((d_min - np.pi) / two_pi), np.floor((d_max + np.pi) / two_pi) + 1)
+    nm = len(m)
+    inv = 1.0 / dlon_rad
+    # ring-index coordinates: x = (offset - phi0) / dlon; one revolution is 2 pi / dlon
+    rev = (two_pi * inv) * m
+    u0 = -phi0 * inv
+    # slots per source: nm revolutions x the two arcs [-a_out, -a_in], [a_in, a_out]
+    lo = np.empty((len(idx), nm, 2))
+    hi = np.empty((len(idx), nm, 2))
+    base = u0[:, None] + rev[None, :]
+    ao, ai = a_out * inv, a_in * inv
+    np.subtract(base, ao[:, None], out=lo[:, :, 0])
+    np.subtract(base, ai[:, None], out=hi[:, :, 0])
+    np.add(base, ai[:, None], out=lo[:, :, 1])
+    np.add(base, ao[:, None], out=hi[:, :, 1])
+    lo = lo.reshape(len(idx), -1)
+    hi = hi.reshape(len(idx), -1)
+    if dlon_rad < 0:  # longitude decreasing: the last arc comes first, edges swap
+        lo, hi = hi[:, ::-1], lo[:, ::-1]
+    eps = _EDGE_EPS_RAD / abs(dlon_rad)
+    k0 = np.ceil(lo - eps)
+    np.maximum(k0, 0.0, out=k0)
+    k1 = np.floor(hi + eps)
+    np.minimum(k1, K - 1.0, out=k1)
+    flat = np.flatnonzero(k0 <= k1)
+    row = flat // lo.shape[1]
+    src = np.take(idx, row)
+    k0 = np.take(k0, flat).astype(np.int64)
+    k1 = np.take(k1, flat).astype(np.int64)
+    # The closed form is good to far better than a ring; the end rings decide.  The spin
+    # axis has no z component, so p . z is a two-term sum (the same floats as einsum).
+    zx, zy = Z[:, 0], Z[:, 1]
+    qx, qy = np.take(px, row), np.take(py, row)
+    f0 = qx * np.take(zx, k0) + qy * np.take(zy, k0)
+    f1 = qx * np.take(zx, k1) + qy * np.take(zy, k1)
+    out0 = (f0 < c_lo) | (f0 > c_hi)
+    out1 = (f1 < c_lo) | (f1 > c_hi)
+    k0 += out0
+    k1 -= out1
+    x_root = None
+    if target_rad is not None:
+        c0 = np.cos(target_rad)
+        with np.errstate(invalid="ignore"):
+            a_c = np.arccos(c0 / cb) * inv
+        # f is monotone along an arc unless the arc reaches offset 0 or pi
+        mono = (a_in > 1e-6) & (a_out < np.pi - 1e-6)
+        a_c[~mono] = np.nan
+        # the root of slot s: the arc's side (sign) and revolution
+        slot = flat - row * lo.shape[1]
+        arc = slot & 1
+        if dlon_rad < 0:
+            arc = 1 - arc
+            slot = lo.shape[1] - 1 - slot
+        x_root = np.take(u0, row) + np.take(rev, slot >> 1)
+        x_root += np.where(arc == 1, 1.0, -1.0) * np.take(a_c, row)
+    keep = k0 <= k1
+    if not keep.all():
+        src, k0, k1, f0, f1 = src[keep], k0[keep], k1[keep], f0[keep], f1[keep]
+        out0, out1 = out0[keep], out1[keep]
+        qx, qy = qx[keep], qy[keep]
+        if x_root is not None:
+            x_root = x_root[keep]
+    if out0.any():
+        f0[out0] = qx[out0] * np.take(zx, k0[out0]) + qy[out0] * np.take(zy, k0[out0])
+    if out1.any():
+        f1[out1] = qx[out1] * np.take(zx, k1[out1]) + qy[out1] * np.take(zy, k1[out1])
+    return src, k0, k1, f0, f1, x_root, qx, qy
+
+
 def ecliptic_runs(P, Z, lon0_rad: float, dlon_rad: float, c_lo: float, c_hi: float):
     """Runs ``(src, first, last, f_first, f_last)`` for longitude ``lon0 + k dlon``, latitude 0.
 
     ``Z`` must be that trajectory's ring axes (used to check the end rings of every run).
     Sorted by source, then ring; ``f`` is ``p . z`` at the run's first and last ring.
     """
-    K = len(Z)
-    cb = np.hypot(P[:, 0], P[:, 1])
-    idx = np.flatnonzero(cb >= c_lo - 1e-9)
-    cb = cb[idx]
-    lam = np.arctan2(np.take(P[:, 1], idx), np.take(P[:, 0], idx))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        a_out = np.arccos(np.clip(c_lo / cb, -1.0, 1.0))  # f >= c_lo  <=>  |dlam| <= a_out
-        a_in = np.arccos(np.clip(c_hi / cb, -1.0, 1.0))  # f <= c_hi  <=>  |dlam| >= a_in
-    a_out = np.where(cb > 0, a_out, np.pi)
-    a_in = np.where(cb > 0, a_in, 0.0)
-    two_pi = 2.0 * np.pi
-    phi0 = np.mod(lon0_rad - lam, two_pi)  # longitude offset at ring 0, in [0, 2 pi)
-    span = dlon_rad * (K - 1)
-    d_min, d_max = min(0.0, span), two_pi + max(0.0, span)
-    m = np.arange(np.ceil((d_min - np.pi) / two_pi), np.floor((d_max + np.pi) / two_pi) + 1)
-    base = two_pi * m
-    # arcs in increasing longitude offset: [-a_out, -a_in], [a_in, a_out] per revolution
-    lo = np.stack([-a_out, a_in], axis=1)[:, None, :] + base[None, :, None]
-    hi = np.stack([-a_in, a_out], axis=1)[:, None, :] + base[None, :, None]
-    x_lo = ((lo - phi0[:, None, None]) / dlon_rad).reshape(len(idx), -1)
-    x_hi = ((hi - phi0[:, None, None]) / dlon_rad).reshape(len(idx), -1)
-    if dlon_rad < 0:  # longitude decreasing: the last arc comes first
-        x_lo, x_hi = x_hi[:, ::-1], x_lo[:, ::-1]
-    eps = _EDGE_EPS_RAD / abs(dlon_rad)
-    k0 = np.maximum(np.ceil(x_lo - eps), 0.0)
-    k1 = np.minimum(np.floor(x_hi + eps), K - 1.0)
-    ok = k0 <= k1
-    flat = np.flatnonzero(ok)
-    src = np.take(idx, flat // ok.shape[1])
-    k0 = np.take(k0, flat).astype(np.int64)
-    k1 = np.take(k1, flat).astype(np.int64)
-    # The closed form is good to far better than a ring; the end rings decide.
-    Ps = np.take(P, src, axis=0)
-    f0 = _dot_rows(Ps, Z, k0)
-    f1 = _dot_rows(Ps, Z, k1)
-    out0 = ~_in_band(f0, c_lo, c_hi)
-    out1 = ~_in_band(f1, c_lo, c_hi)
-    k0 += out0
-    k1 -= out1
-    keep = k0 <= k1
-    src, k0, k1, f0, f1 = src[keep], k0[keep], k1[keep], f0[keep], f1[keep]
-    moved0, moved1 = out0[keep], out1[keep]
-    if moved0.any():
-        f0[moved0] = _rowdot(P, src[moved0], Z, k0[moved0])
-    if moved1.any():
-        f1[moved1] = _rowdot(P, src[moved1], Z, k1[moved1])
+    src, k0, k1, f0, f1, *_ = _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi)
     return _merge_touching(src, k0, k1, f0, f1)
+
+
+def ecliptic_passages(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad):
+    """Passages of the ecliptic spin axis, with the pair of rings of each.
+
+    Returns ``(src, first, last, best, d_best, ring2, bracketed)`` sorted by source then
+    ring: the runs of :func:`ecliptic_runs`, the best ring of :func:`best_rings` and the
+    pair of :func:`pair_rings`.  Along an arc where ``f`` is monotone, the closed-form root
+    of ``f = cos(target)`` lies between two rings; when both are in the run and ``D``
+    changes sign between them, one of them is the best ring (``|D|`` grows away from the
+    root by far more than the rounding of ``D``) and the other completes the pair.  Every
+    other run (grazing, merged, clipped by the mission, ``D = 0`` exactly) goes the
+    general way.
+    """
+    K = len(Z)
+    src, k0, k1, f0, f1, x_root, qx, qy = _ecliptic_candidates(
+        P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad
+    )
+    n = len(src)
+    if n == 0:
+        e = np.zeros(0, np.int64)
+        return e, e, e, e, np.zeros(0), e, np.zeros(0, bool)
+    with np.errstate(invalid="ignore"):
+        w = np.floor(x_root)
+    fast = np.isfinite(w)
+    w = np.where(fast, w, 0.0).astype(np.int64)
+    fast &= (w >= k0) & (w < k1)
+    w = np.where(fast, w, k0)
+    # runs of one source that touch (the two arcs of a grazing source) merge below
+    if n > 1:
+        t = (src[1:] == src[:-1]) & (k0[1:] <= k1[:-1] + 1)
+        fast[1:] &= ~t
+        fast[:-1] &= ~t
+    w1 = np.minimum(w + 1, K - 1)
+    zx, zy = Z[:, 0], Z[:, 1]
+    d0 = np.arccos(np.clip(qx * np.take(zx, w) + qy * np.take(zy, w), -1.0, 1.0)) - target_rad
+    d1 = np.arccos(np.clip(qx * np.take(zx, w1) + qy * np.take(zy, w1), -1.0, 1.0)) - target_rad
+    fast &= d0 * d1 < 0
+    second = np.abs(d1) < np.abs(d0)
+    best = w + second
+    d_best = np.where(second, d1, d0)
+    ring2 = w + ~second
+    if fast.all():
+        return src, k0, k1, best, d_best, ring2, fast
+    slow = np.flatnonzero(~fast)
+    # the rest in the general way, merged first (runs of one source that touch); each
+    # merged run takes the place of its first part, so the order stays (source, ring)
+    s_s, a_s, b_s, fa_s, fb_s = (x[slow] for x in (src, k0, k1, f0, f1))
+    new = np.ones(len(slow), dtype=bool)
+    new[1:] = (s_s[1:] != s_s[:-1]) | (a_s[1:] > b_s[:-1] + 1)
+    g = np.flatnonzero(new)
+    last = np.append(g[1:], len(slow)) - 1
+    s_s, a_s, b_s, fa_s, fb_s = s_s[g], a_s[g], b_s[last], fa_s[g], fb_s[last]
+    bst, dbst = best_rings(P, Z, s_s, a_s, b_s, fa_s, fb_s, target_rad, c_lo, c_hi)
+    r2, br = pair_rings(P, Z, s_s, bst, dbst, target_rad)
+    at = slow[g]
+    k1 = k1.copy()
+    k1[at] = b_s
+    best[at], d_best[at], ring2[at] = bst, dbst, r2
+    bracketed = fast.copy()
+    bracketed[at] = br
+    fast[at] = True  # now the rows to keep
+    return tuple(x[fast] for x in (src, k0, k1, best, d_best, ring2, bracketed))
+
+
+def pair_rings(P, Z, src, ring, d, target_rad):
+    """The pair of each passage: ``(ring2, bracketed)``.
+
+    ``ring2`` is the neighbour of ``ring`` across which ``D`` changes sign (``bracketed``;
+    the earlier one when both do) or, for a grazing passage, the neighbour of smaller
+    ``|D|`` (the later one on ties; a neighbour outside the mission is never chosen).
+    """
+    K = len(Z)
+    Ps = np.take(P, src, axis=0)
+    dn = []
+    for k in (ring - 1, ring + 1):
+        dk = np.arccos(np.clip(_dot_rows(Ps, Z, np.clip(k, 0, K - 1)), -1.0, 1.0)) - target_rad
+        dk[(k < 0) | (k > K - 1)] = np.nan
+        dn.append(dk)
+    d_prev, d_next = dn
+    br_prev = d_prev * d <= 0
+    br_next = d_next * d <= 0
+    bracketed = br_prev | br_next
+    with np.errstate(invalid="ignore"):
+        closer_next = ~(np.abs(d_next) >= np.abs(d_prev)) & ~np.isnan(d_next)
+    prefer_next = np.where(bracketed, ~br_prev, closer_next)
+    return np.where(prefer_next, ring + 1, ring - 1), bracketed
 
 
 # --------------------------------------------------------------------------------------
@@ -387,5 +526,7 @@ __all__ = [
     "band",
     "best_rings",
     "bracketed_runs",
+    "ecliptic_passages",
     "ecliptic_runs",
+    "pair_rings",
 ]

@@ -49,9 +49,34 @@ def _sky(n, seed, lat_lo=-90.0, lat_hi=90.0):
     )
 
 
+def _ring_scan_with_pairs(P, Z, target_rad, reach_rad, **kw):
+    # the pair straight from its definition, from the neighbours' D
+    src, ring, d, n_rings = find_passages_by_ring_scan(P, Z, target_rad, reach_rad, **kw)
+    K = len(Z)
+    nb = []
+    for k in (ring - 1, ring + 1):
+        dk = np.full(len(src), np.nan)
+        ok = (k >= 0) & (k < K)
+        dk[ok] = np.arccos(np.clip(np.sum(P[src[ok]] * Z[k[ok]], axis=1), -1, 1)) - target_rad
+        nb.append(dk)
+    d_prev, d_next = nb
+    ring2 = np.empty_like(ring)
+    bracketed = np.zeros(len(src), bool)
+    for i in range(len(src)):  # one passage at a time: the definition, not the vector code
+        if d_prev[i] * d[i] <= 0:
+            ring2[i], bracketed[i] = ring[i] - 1, True
+        elif d_next[i] * d[i] <= 0:
+            ring2[i], bracketed[i] = ring[i] + 1, True
+        elif np.isnan(d_next[i]) or (not np.isnan(d_prev[i]) and abs(d_prev[i]) <= abs(d_next[i])):
+            ring2[i] = ring[i] - 1
+        else:
+            ring2[i] = ring[i] + 1
+    return src, ring, d, n_rings, ring2, bracketed
+
+
 def _reference(monkeypatch, *args, **kw):
     with monkeypatch.context() as m:
-        m.setattr(cx, "find_passages", find_passages_by_ring_scan)
+        m.setattr(cx, "find_passages_and_pairs", _ring_scan_with_pairs)
         return cx.compute_crossings(*args, **kw)
 
 
