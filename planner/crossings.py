@@ -141,6 +141,15 @@ def source_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     catalogue builder uses (ecliptic: ``BarycentricTrueEcliptic``, equinox J2000).
     """
     out = pd.DataFrame(index=df.index)
+    for col, values in _coordinate_arrays(df).items():
+        out[col] = values
+    return out
+
+
+def _coordinate_arrays(df: pd.DataFrame) -> dict:
+    """:func:`source_coordinates` as float arrays (the catalogue's own when it has them)."""
+    cols = ("elon_deg", "elat_deg", "glon_deg", "glat_deg")
+    out = {}
     need_ecl = not {"elon_deg", "elat_deg"} <= set(df.columns)
     need_gal = not {"glon_deg", "glat_deg"} <= set(df.columns)
     if need_ecl or need_gal:
@@ -158,10 +167,10 @@ def source_coordinates(df: pd.DataFrame) -> pd.DataFrame:
         if need_gal:
             g = c.galactic
             out["glon_deg"], out["glat_deg"] = g.l.deg, g.b.deg
-    for col in ("elon_deg", "elat_deg", "glon_deg", "glat_deg"):
+    for col in cols:
         if col not in out:
             out[col] = df[col].to_numpy(float)
-    return out
+    return {c: out[c] for c in cols}
 
 
 def with_coordinates(df: pd.DataFrame) -> pd.DataFrame:
@@ -373,18 +382,15 @@ def compute_crossings(
 
     t = strategy.ring_times_days(mission_days)
     Z = strategy.ring_axes(mission_days)
-    coords = source_coordinates(catalog_df)
-    P = scanning.lonlat_to_vec(
-        np.deg2rad(coords["elon_deg"].to_numpy(float)),
-        np.deg2rad(coords["elat_deg"].to_numpy(float)),
-    )
-    bad = ~np.all(np.isfinite(P), axis=1)
-    if bad.any():
-        row = int(np.flatnonzero(bad)[0])
+    coords = _coordinate_arrays(catalog_df)
+    lon, lat = coords["elon_deg"], coords["elat_deg"]
+    if not (np.isfinite(lon).all() and np.isfinite(lat).all()):
+        row = int(np.flatnonzero(~(np.isfinite(lon) & np.isfinite(lat)))[0])
         raise InputError(
             f"{catalog_df.attrs.get('path', 'catalogue')}: row {row + 1}: non-finite position; "
             "expected finite ra_deg/dec_deg"
         )
+    P = scanning.lonlat_to_vec(np.deg2rad(lon), np.deg2rad(lat))
     alpha = np.deg2rad(float(instrument.boresight_deg))
     yc, reach = row_geometry_rad(instrument, reach_arcmin)
     task = None
@@ -449,10 +455,10 @@ def compute_crossings(
             "snr": np.take(snr, s_b),
             "ra_deg": np.take(catalog_df["ra_deg"].to_numpy(float), s_b),
             "dec_deg": np.take(catalog_df["dec_deg"].to_numpy(float), s_b),
-            "glon_deg": np.take(coords["glon_deg"].to_numpy(float), s_b),
-            "glat_deg": np.take(coords["glat_deg"].to_numpy(float), s_b),
-            "elon_deg": np.take(coords["elon_deg"].to_numpy(float), s_b),
-            "elat_deg": np.take(coords["elat_deg"].to_numpy(float), s_b),
+            "glon_deg": np.take(coords["glon_deg"], s_b),
+            "glat_deg": np.take(coords["glat_deg"], s_b),
+            "elon_deg": np.take(coords["elon_deg"], s_b),
+            "elat_deg": np.take(coords["elat_deg"], s_b),
         },
         columns=OUTPUT_COLUMNS,
         # every column is a fresh array: no copy into consolidated blocks (a 2-million
