@@ -289,8 +289,12 @@ def find_passages_and_pairs(
     m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
     runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)
     src, first, last = runs[:3]
-    ring, d = passages.best_rings(P, Z, *runs, target_rad, c_lo, c_hi)
-    ring2, bracketed = passages.pair_rings(P, Z, src, ring, d, target_rad)
+    ring, d, ring2, bracketed = passages.best_rings(P, Z, *runs, target_rad, c_lo, c_hi, pairs=True)
+    rest = np.flatnonzero(~bracketed)
+    if len(rest):
+        ring2[rest], bracketed[rest] = passages.pair_rings(
+            P, Z, src[rest], ring[rest], d[rest], target_rad
+        )
     return src, ring, d, last - first + 1, ring2, bracketed
 
 

@@ -451,14 +451,18 @@ def bracketed_runs(
 # --------------------------------------------------------------------------------------
 # best ring of each run
 # --------------------------------------------------------------------------------------
-def best_rings(P, Z, src, first, last, f_first, f_last, target_rad, c_lo, c_hi):
+def best_rings(P, Z, src, first, last, f_first, f_last, target_rad, c_lo, c_hi, pairs=False):
     """Ring of minimum ``|arccos(p . z_k) - target|`` in each run (earliest on ties), and D.
 
-    ``f_first, f_last`` are ``p . z`` at the run's end rings (from the run search).
+    ``f_first, f_last`` are ``p . z`` at the run's end rings (from the run search).  With
+    ``pairs``, also ``(ring2, known)``: the pair of :func:`pair_rings` where the search
+    settles it on the way (``f`` proven strictly monotone over the run and ``D`` changing
+    sign between the best ring and a neighbour inside it), ``known`` False elsewhere.
     """
     nr = len(src)
     if nr == 0:
-        return np.zeros(0, np.int64), np.zeros(0)
+        e = np.zeros(0, np.int64)
+        return (e, np.zeros(0), e, np.zeros(0, bool)) if pairs else (e, np.zeros(0))
     _, kap, eps = _second_differences(Z)
     fmax = max(abs(c_lo), abs(c_hi))
     a2 = float(np.max(kap * fmax + eps)) + TOL
@@ -502,6 +506,15 @@ def best_rings(P, Z, src, first, last, f_first, f_last, target_rad, c_lo, c_hi):
         best[pair] = k0 + second
         d_best[pair] = np.where(second, d1, d0)
         todo[pair] = False
+        if pairs:
+            # f strictly monotone over the run: D keeps its sign away from the root, so a
+            # sign change between k0 and k0 + 1 makes them the pair (for the best ring k0,
+            # once its other neighbour is inside the run too)
+            ok_pair = (d0 * d1 < 0) & (second | (k0 > np.take(first, pair)))
+            ring2 = np.zeros(nr, np.int64)
+            known = np.zeros(nr, bool)
+            ring2[pair] = k0 + ~second
+            known[pair] = ok_pair
     t = np.flatnonzero(todo)
     if len(t):
         length = w1[t] - w0[t] + 1
@@ -518,6 +531,10 @@ def best_rings(P, Z, src, first, last, f_first, f_last, target_rad, c_lo, c_hi):
         h = hit[keep]
         best[t] = ring[h]
         d_best[t] = d[h]
+    if pairs:
+        if not len(pair):
+            ring2, known = np.zeros(nr, np.int64), np.zeros(nr, bool)
+        return best, d_best, ring2, known
     return best, d_best
 
 
