@@ -252,3 +252,39 @@ def test_no_usable_source_gives_an_empty_table(inst):
     for strat in (Ecliptic(), Sinusoidal(5.0, 2.0, 0.0)):
         out = cx.compute_crossings(cat, strat, inst)
         assert len(out) == 0 and list(out.columns) == cx.OUTPUT_COLUMNS
+
+
+@pytest.mark.parametrize(
+    "strat", [Ecliptic(start_lon_deg=33.0), Ecliptic(start_lon_deg=200.0, rate_deg_per_day=-0.9856)]
+)
+def test_ecliptic_shortcut_equals_the_general_runs_best_rings_and_pairs(strat):
+    # the closed-form root's two rings against the general best-ring and pair steps, on a
+    # sky with grazing sources (|beta| near the scan limit) and a mission cut mid-passage
+    rng = np.random.default_rng(12)
+    target, reach = np.radians(85.5), np.radians(0.15)
+    lat = np.concatenate(
+        [
+            np.arcsin(rng.uniform(-1, 1, 3000)),
+            rng.uniform(-1, 1, 600) * 2 * reach + np.pi / 2 - target,
+        ]
+    )
+    lon = rng.uniform(0, 2 * np.pi, len(lat))
+    P = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], 1)
+    Z = strat.ring_axes(123.4)
+    c_lo, c_hi = passages.band(target, reach)
+    lon0 = np.radians(strat.params["start_lon_deg"])
+    dlon = np.radians(strat.params["rate_deg_per_day"] / 24.0)
+    src, first, last, best, d, ring2, bracketed = passages.ecliptic_passages(
+        P, Z, lon0, dlon, c_lo, c_hi, target
+    )
+    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
+    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
+    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
+    np.testing.assert_array_equal(best, best_ref)
+    np.testing.assert_array_equal(d, d_ref)
+    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
+    np.testing.assert_array_equal(ring2, ring2_ref)
+    np.testing.assert_array_equal(bracketed, br_ref)
+    # both kinds of passage are in the sample: merged grazing runs and cut ones
+    assert (last - first + 1 > 60).sum() > 5 and (~bracketed).sum() > 5
+    assert first.min() == 0 and last.max() == len(Z) - 1
