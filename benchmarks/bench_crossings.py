@@ -63,14 +63,23 @@ def load_average() -> str:
 CLOCK = {"wall": time.perf_counter, "cpu": time.process_time}
 
 
-def best_of(fn, repeat, clock="wall"):
+def best_of(fn, repeat, clock="wall", keep=None):
+    """Best time of ``repeat`` calls and ``keep(result)`` of the last one.
+
+    The result is dropped before the next call (``keep`` extracts what is needed), so no
+    call runs with the previous output table still held (a 2-million-row table is
+    ~300 MB: memory the next call would otherwise compete for).
+    """
     tick = CLOCK[clock]
-    best, out = np.inf, None
+    best, kept = np.inf, None
     for _ in range(repeat):
+        kept = None
         t0 = tick()
         out = fn()
         best = min(best, tick() - t0)
-    return best, out
+        kept = keep(out) if keep is not None else out
+        del out
+    return best, kept
 
 
 def source_vectors(cat):
@@ -155,17 +164,22 @@ def main(argv=None) -> int:
         print(f"{key:<44s} {seconds:8.3f} s  {passages:>9,} passages {note}", flush=True)
 
     # 1. ecliptic one year: pointcal, kernel, analytic, brute force
-    t, x = best_of(lambda: crossing_step(cat, ecl, YEAR), args.repeat, args.clock)
-    record("pointcal ecliptic 1 yr", t, len(x))
-    t, k = best_of(lambda: kernel(P, ecl, YEAR), args.repeat, args.clock)
+    nb = min(args.brute_sources, len(P))
+
+    def count(x):  # passages, and those of the brute-force sample's sources
+        return len(x), int(np.count_nonzero(x["source_index"].to_numpy() < nb))
+
+    t, (n_x, n_pc_sub) = best_of(
+        lambda: crossing_step(cat, ecl, YEAR), args.repeat, args.clock, count
+    )
+    record("pointcal ecliptic 1 yr", t, n_x)
+    t, k = best_of(lambda: kernel(P, ecl, YEAR), args.repeat, args.clock, lambda k: k[:1])
     record("  kernel (find_passages) ecliptic 1 yr", t, len(k[0]))
     t, n_ana = best_of(lambda: analytic_times(P, target, lon0, rate, YEAR), 5, args.clock)
     record("analytic ecliptic 1 yr", t, n_ana, "(row-centre passage times)")
-    nb = min(args.brute_sources, len(P))
     Z = ecl.ring_axes(YEAR)
     t_b, n_b = best_of(lambda: brute_force_passages(P[:nb], Z, c_lo, c_hi), 1, args.clock)
     t_bf = t_b * len(P) / nb
-    n_pc_sub = int(np.count_nonzero(x["source_index"].to_numpy() < nb))
     record(
         "brute force ecliptic 1 yr (scaled)",
         t_bf,
@@ -176,25 +190,25 @@ def main(argv=None) -> int:
     fig["brute_force_agrees"] = n_b == n_pc_sub
 
     # 2. sinusoidal one year
-    t, xs = best_of(lambda: crossing_step(cat, sin, YEAR), args.repeat, args.clock)
-    record("pointcal sinusoidal(10, 4, 0) 1 yr", t, len(xs))
-    t, k = best_of(lambda: kernel(P, sin, YEAR), args.repeat, args.clock)
+    t, n_x = best_of(lambda: crossing_step(cat, sin, YEAR), args.repeat, args.clock, len)
+    record("pointcal sinusoidal(10, 4, 0) 1 yr", t, n_x)
+    t, k = best_of(lambda: kernel(P, sin, YEAR), args.repeat, args.clock, lambda k: k[:1])
     record("  kernel sinusoidal 1 yr", t, len(k[0]))
 
     # 3. four years
-    t, x4 = best_of(lambda: crossing_step(cat, ecl, 4 * YEAR), args.repeat, args.clock)
-    record("pointcal ecliptic 4 yr", t, len(x4))
-    t, x4s = best_of(lambda: crossing_step(cat, sin, 4 * YEAR), args.repeat, args.clock)
-    record("pointcal sinusoidal 4 yr", t, len(x4s))
+    t, n_x = best_of(lambda: crossing_step(cat, ecl, 4 * YEAR), args.repeat, args.clock, len)
+    record("pointcal ecliptic 4 yr", t, n_x)
+    t, n_x = best_of(lambda: crossing_step(cat, sin, 4 * YEAR), args.repeat, args.clock, len)
+    record("pointcal sinusoidal 4 yr", t, n_x)
 
     # 4. a million sources
     if args.skip_large:
         args.large = args.sources
     big = synthetic_calibrators(args.large, seed=7)
-    t, xb = best_of(lambda: crossing_step(big, ecl, YEAR), max(1, args.repeat - 1), args.clock)
-    record(f"pointcal ecliptic 1 yr, {args.large:,} sources", t, len(xb))
-    t, xbs = best_of(lambda: crossing_step(big, sin, YEAR), max(1, args.repeat - 1), args.clock)
-    record(f"pointcal sinusoidal 1 yr, {args.large:,} sources", t, len(xbs))
+    t, n_x = best_of(lambda: crossing_step(big, ecl, YEAR), args.repeat, args.clock, len)
+    record(f"pointcal ecliptic 1 yr, {args.large:,} sources", t, n_x)
+    t, n_x = best_of(lambda: crossing_step(big, sin, YEAR), args.repeat, args.clock, len)
+    record(f"pointcal sinusoidal 1 yr, {args.large:,} sources", t, n_x)
     Pb = source_vectors(big)
     t, nb_ana = best_of(lambda: analytic_times(Pb, target, lon0, rate, YEAR), 5, args.clock)
     record(f"analytic ecliptic 1 yr, {args.large:,} sources", t, nb_ana)

@@ -298,8 +298,12 @@ def find_passages_and_pairs(
     return src, ring, d, last - first + 1, ring2, bracketed
 
 
-def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, progress, task):
-    """Passages of the catalogue rows ``rows`` with their pair, phase and step."""
+def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, rings, yc, progress, task):
+    """Output columns of the passages of the catalogue rows ``rows`` (no catalogue column).
+
+    ``rings`` holds per-ring arrays (time, week) and per ring pair (phase frame, step):
+    gathered here, so each column is made once, chunk by chunk, while it is in cache.
+    """
     src, k_b, d_b, n_rings, k2, bracketed = find_passages_and_pairs(
         np.take(P, rows, axis=0),
         Z,
@@ -312,15 +316,25 @@ def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, 
     )
     s_b = np.take(rows, src)
     ka = np.minimum(k_b, k2)
-    n_pair, e1_pair, step_pair = frames
     Ps = np.take(P, s_b, axis=0)
     # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
     psi = np.arctan2(
-        np.abs(np.einsum("ij,ij->i", Ps, np.take(n_pair, ka, axis=0))),
-        np.abs(np.einsum("ij,ij->i", Ps, np.take(e1_pair, ka, axis=0))),
+        np.abs(np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))),
+        np.abs(np.einsum("ij,ij->i", Ps, np.take(rings["e1"], ka, axis=0))),
     )
-    step = np.take(step_pair, ka)
-    return s_b, k_b, k2, d_b, n_rings, bracketed, psi, step
+    return {
+        "source_index": s_b.astype(np.int64, copy=False),
+        "ring": k_b.astype(np.int64, copy=False),
+        "ring2": k2.astype(np.int64, copy=False),
+        "time_days": np.take(rings["time_days"], k_b),
+        "week": np.take(rings["week"], k_b),
+        "phase_deg": np.rad2deg(psi),
+        "cross_scan_arcmin": (d_b + yc) / ARCMIN,
+        "row_offset_arcmin": d_b / ARCMIN,
+        "step_arcmin": np.take(rings["step_arcmin"], ka),
+        "passage_rings": n_rings.astype(np.int64, copy=False),
+        "bracketed": bracketed,
+    }
 
 
 def compute_crossings(
@@ -409,61 +423,55 @@ def compute_crossings(
     # The pair is always two consecutive rings: its phase frame and step are computed once
     # per ring pair of the mission and gathered, not once per passage.
     n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
-    step_pair = _angle(Z[:-1], Z[1:])
+    rings = {
+        "n": n_pair,
+        "e1": e1_pair,
+        "step_arcmin": _angle(Z[:-1], Z[1:]) / ARCMIN,
+        "time_days": t,
+        "week": np.floor(t / 7.0).astype(np.int64),
+    }
     # Chunks of sources holding about the same number of passages whatever the mission
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
-    cols = []
-    for c0 in range(0, len(usable), chunk):
-        rows = usable[c0 : c0 + chunk]
-        cols.append(
+    parts = [
+        _passage_columns(
+            P,
+            usable[c0 : c0 + chunk],
+            Z,
+            alpha + yc,
+            reach,
+            strategy,
+            coarse_rings,
+            rings,
+            yc,
+            progress,
+            task,
+        )
+        for c0 in range(0, len(usable), chunk)
+    ]
+    if not parts:
+        parts = [
             _passage_columns(
-                P,
-                rows,
-                Z,
-                alpha + yc,
-                reach,
-                strategy,
-                coarse_rings,
-                (n_pair, e1_pair, step_pair),
-                progress,
-                task,
+                P, usable[:0], Z, alpha + yc, reach, strategy, coarse_rings, rings, yc, None, None
             )
-        )
-    if cols:
-        s_b, k_b, k2, d_b, n_rings, bracketed, psi, step = (
-            np.concatenate(x) for x in zip(*cols, strict=True)
-        )
-    else:
-        s_b, k_b, k2, n_rings = (np.zeros(0, np.int64) for _ in range(4))
-        d_b, psi, step = (np.zeros(0) for _ in range(3))
-        bracketed = np.zeros(0, bool)
-    time_days = np.take(t, k_b)
-
+        ]
+    cols = {
+        c: (parts[0][c] if len(parts) == 1 else np.concatenate([x[c] for x in parts]))
+        for c in parts[0]
+    }
+    del parts
+    s_b = cols["source_index"]
+    # the catalogue's columns, gathered once for all passages
+    cols["name"] = _take_column(catalog_df["name"], s_b)
+    cols["class"] = _take_column(catalog_df["class"], s_b)
+    cols["snr"] = np.take(snr, s_b)
+    cols["ra_deg"] = np.take(catalog_df["ra_deg"].to_numpy(float), s_b)
+    cols["dec_deg"] = np.take(catalog_df["dec_deg"].to_numpy(float), s_b)
+    for c in ("glon_deg", "glat_deg", "elon_deg", "elat_deg"):
+        cols[c] = np.take(coords[c], s_b)
     out = pd.DataFrame(
-        {
-            "source_index": s_b.astype(np.int64, copy=False),
-            "name": _take_column(catalog_df["name"], s_b),
-            "class": _take_column(catalog_df["class"], s_b),
-            "ring": k_b.astype(np.int64, copy=False),
-            "ring2": k2.astype(np.int64, copy=False),
-            "time_days": time_days,
-            "week": np.floor(time_days / 7.0).astype(np.int64, copy=False),
-            "phase_deg": np.rad2deg(psi),
-            "cross_scan_arcmin": (d_b + yc) / ARCMIN,
-            "row_offset_arcmin": d_b / ARCMIN,
-            "step_arcmin": step / ARCMIN,
-            "passage_rings": n_rings.astype(np.int64, copy=False),
-            "bracketed": bracketed,
-            "snr": np.take(snr, s_b),
-            "ra_deg": np.take(catalog_df["ra_deg"].to_numpy(float), s_b),
-            "dec_deg": np.take(catalog_df["dec_deg"].to_numpy(float), s_b),
-            "glon_deg": np.take(coords["glon_deg"], s_b),
-            "glat_deg": np.take(coords["glat_deg"], s_b),
-            "elon_deg": np.take(coords["elon_deg"], s_b),
-            "elat_deg": np.take(coords["elat_deg"], s_b),
-        },
+        {c: cols[c] for c in OUTPUT_COLUMNS},
         columns=OUTPUT_COLUMNS,
         # every column is a fresh array: no copy into consolidated blocks (a 2-million
         # passage table spent more time there than in the search)
