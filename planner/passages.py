@@ -29,7 +29,11 @@ The best ring of a run comes from the same kind of bound: when the first step of
 inside the run exceeds what the trajectory's curvature can change over the run, ``f`` is
 monotone there, ``|D|`` is V-shaped, and its minimum sits at the root of ``f = cos(target)``,
 bracketed from the run's end points; otherwise (grazing or very slow passages) every ring
-of the run is evaluated.
+of the run is evaluated.  For the ecliptic spin axis that root is known in closed form
+(:func:`ecliptic_passages`): the two rings around it, when ``D`` changes sign between them,
+are the best ring and the other ring of its pair, so most passages cost two ring
+evaluations beyond their end rings.  The pair (:func:`pair_rings`) is settled on the way
+wherever the monotone run makes the neighbours' signs certain.
 """
 
 from __future__ import annotations
