@@ -129,7 +129,7 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
     """
     K = len(Z)
     px, py = P[:, 0], P[:, 1]
-    cb = np.hypot(px, py)
+    cb = np.sqrt(px * px + py * py)  # (np.hypot is ~10x slower; no overflow to guard here)
     idx = np.flatnonzero(cb >= c_lo - 1e-9)
     if len(idx) < len(P):
         cb = cb[idx]
@@ -144,7 +144,10 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
     if zero.any():
         a_out[zero], a_in[zero] = np.pi, 0.0
     two_pi = 2.0 * np.pi
-    phi0 = np.mod(lon0_rad - lam, two_pi)  # longitude offset at ring 0, in [0, 2 pi)
+    # longitude offset at ring 0, in [0, 2 pi) (lam is in [-pi, pi]; np.mod is slow)
+    phi0 = float(np.mod(lon0_rad, two_pi)) - lam
+    phi0 += two_pi * (phi0 < 0)
+    phi0 -= two_pi * (phi0 >= two_pi)
     span = dlon_rad * (K - 1)
     d_min, d_max = min(0.0, span), two_pi + max(0.0, span)
     m = np.arange(np.ceil((d_min - np.pi) / two_pi), np.floor((d_max + np.pi) / two_pi) + 1)
@@ -201,7 +204,7 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
             arc = 1 - arc
             slot = lo.shape[1] - 1 - slot
         x_root = np.take(u0, row) + np.take(rev, slot >> 1)
-        x_root += np.where(arc == 1, 1.0, -1.0) * np.take(a_c, row)
+        x_root += (2.0 * arc - 1.0) * np.take(a_c, row)
     keep = k0 <= k1
     if not keep.all():
         src, k0, k1, f0, f1 = src[keep], k0[keep], k1[keep], f0[keep], f1[keep]
