@@ -316,12 +316,16 @@ def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, rings, y
     )
     s_b = np.take(rows, src)
     ka = np.minimum(k_b, k2)
-    Ps = np.take(P, s_b, axis=0)
     # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
-    psi = np.arctan2(
-        np.abs(np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))),
-        np.abs(np.einsum("ij,ij->i", Ps, np.take(rings["e1"], ka, axis=0))),
-    )
+    if "nz" in rings:  # spin axes in the ecliptic: n along the pole, e1 in the ecliptic
+        Ps = np.take(P, s_b, axis=0)
+        pn = Ps[:, 2] * np.take(rings["nz"], ka)
+        pe = Ps[:, 0] * np.take(rings["e1x"], ka) + Ps[:, 1] * np.take(rings["e1y"], ka)
+    else:
+        Ps = np.take(P, s_b, axis=0)
+        pn = np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))
+        pe = np.einsum("ij,ij->i", Ps, np.take(rings["e1"], ka, axis=0))
+    psi = np.arctan2(np.abs(pn), np.abs(pe))
     return {
         "source_index": s_b.astype(np.int64, copy=False),
         "ring": k_b.astype(np.int64, copy=False),
@@ -430,6 +434,9 @@ def compute_crossings(
         "time_days": t,
         "week": np.floor(t / 7.0).astype(np.int64),
     }
+    if not (n_pair[:, :2].any() or e1_pair[:, 2].any()):
+        # the other terms of the dot products are exact zeros: the same floats, fewer gathers
+        rings.update(nz=n_pair[:, 2].copy(), e1x=e1_pair[:, 0].copy(), e1y=e1_pair[:, 1].copy())
     # Chunks of sources holding about the same number of passages whatever the mission
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
