@@ -9,8 +9,8 @@ Every figure is measured side by side with its references in one run, so the rat
 on a shared, loaded machine even when the absolute times do not:
 
 - **pointcal**: :func:`planner.crossings.compute_crossings` (the whole step: passages,
-  pairs, phases and the output table), best of ``--repeat`` runs; ``kernel`` is the
-  passage search alone (:func:`planner.crossings.find_passages`).
+  pairs, phases and the output table), best of ``--repeat`` runs (5, as the analytic
+  figure); ``kernel`` is the passage search alone (:func:`planner.crossings.find_passages`).
 - **analytic**: the two passage times per source of the ecliptic strategy, vectorised
   numpy (``lambda = lambda_p +- arccos(cos(target) / cos(beta))``), best of 5 runs.  It is
   the floor: no ring is looked at, no table is built.
@@ -120,7 +120,7 @@ def main(argv=None) -> int:
     ap.add_argument("--sources", type=int, default=245_889)
     ap.add_argument("--large", type=int, default=1_000_000, help="the scaling catalogue")
     ap.add_argument("--brute-sources", type=int, default=30_000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5, help="best of (as the analytic figure)")
     ap.add_argument("--quick", action="store_true", help="10,000-source brute-force sample")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     ap.add_argument(
