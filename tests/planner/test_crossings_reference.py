@@ -49,9 +49,34 @@ def _sky(n, seed, lat_lo=-90.0, lat_hi=90.0):
     )
 
 
+def _ring_scan_with_pairs(P, Z, target_rad, reach_rad, **kw):
+    # the pair straight from its definition, from the neighbours' D
+    src, ring, d, n_rings = find_passages_by_ring_scan(P, Z, target_rad, reach_rad, **kw)
+    K = len(Z)
+    nb = []
+    for k in (ring - 1, ring + 1):
+        dk = np.full(len(src), np.nan)
+        ok = (k >= 0) & (k < K)
+        dk[ok] = np.arccos(np.clip(np.sum(P[src[ok]] * Z[k[ok]], axis=1), -1, 1)) - target_rad
+        nb.append(dk)
+    d_prev, d_next = nb
+    ring2 = np.empty_like(ring)
+    bracketed = np.zeros(len(src), bool)
+    for i in range(len(src)):  # one passage at a time: the definition, not the vector code
+        if d_prev[i] * d[i] <= 0:
+            ring2[i], bracketed[i] = ring[i] - 1, True
+        elif d_next[i] * d[i] <= 0:
+            ring2[i], bracketed[i] = ring[i] + 1, True
+        elif np.isnan(d_next[i]) or (not np.isnan(d_prev[i]) and abs(d_prev[i]) <= abs(d_next[i])):
+            ring2[i] = ring[i] - 1
+        else:
+            ring2[i] = ring[i] + 1
+    return src, ring, d, n_rings, ring2, bracketed
+
+
 def _reference(monkeypatch, *args, **kw):
     with monkeypatch.context() as m:
-        m.setattr(cx, "find_passages", find_passages_by_ring_scan)
+        m.setattr(cx, "find_passages_and_pairs", _ring_scan_with_pairs)
         return cx.compute_crossings(*args, **kw)
 
 
@@ -227,3 +252,39 @@ def test_no_usable_source_gives_an_empty_table(inst):
     for strat in (Ecliptic(), Sinusoidal(5.0, 2.0, 0.0)):
         out = cx.compute_crossings(cat, strat, inst)
         assert len(out) == 0 and list(out.columns) == cx.OUTPUT_COLUMNS
+
+
+@pytest.mark.parametrize(
+    "strat", [Ecliptic(start_lon_deg=33.0), Ecliptic(start_lon_deg=200.0, rate_deg_per_day=-0.9856)]
+)
+def test_ecliptic_shortcut_equals_the_general_runs_best_rings_and_pairs(strat):
+    # the closed-form root's two rings against the general best-ring and pair steps, on a
+    # sky with grazing sources (|beta| near the scan limit) and a mission cut mid-passage
+    rng = np.random.default_rng(12)
+    target, reach = np.radians(85.5), np.radians(0.15)
+    lat = np.concatenate(
+        [
+            np.arcsin(rng.uniform(-1, 1, 3000)),
+            rng.uniform(-1, 1, 600) * 2 * reach + np.pi / 2 - target,
+        ]
+    )
+    lon = rng.uniform(0, 2 * np.pi, len(lat))
+    P = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], 1)
+    Z = strat.ring_axes(123.4)
+    c_lo, c_hi = passages.band(target, reach)
+    lon0 = np.radians(strat.params["start_lon_deg"])
+    dlon = np.radians(strat.params["rate_deg_per_day"] / 24.0)
+    src, first, last, best, d, ring2, bracketed = passages.ecliptic_passages(
+        P, Z, lon0, dlon, c_lo, c_hi, target
+    )
+    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
+    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
+    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
+    np.testing.assert_array_equal(best, best_ref)
+    np.testing.assert_array_equal(d, d_ref)
+    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
+    np.testing.assert_array_equal(ring2, ring2_ref)
+    np.testing.assert_array_equal(bracketed, br_ref)
+    # both kinds of passage are in the sample: merged grazing runs and cut ones
+    assert (last - first + 1 > 60).sum() > 5 and (~bracketed).sum() > 5
+    assert first.min() == 0 and last.max() == len(Z) - 1
