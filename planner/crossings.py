@@ -298,8 +298,37 @@ def find_passages_and_pairs(
     return src, ring, d, last - first + 1, ring2, bracketed
 
 
-def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, rings, yc, progress, task):
+def mission_rings(t_days, Z) -> dict:
+    """Per-ring arrays of a mission, gathered by :func:`passage_columns`.
+
+    ``time_days`` and ``week`` per ring; per pair of consecutive rings the phase frame
+    (``n``, ``e1``) and the step (``step_arcmin``). The pair of a passage is always two
+    consecutive rings, so these are computed once per ring pair of the mission and
+    gathered, not once per passage.
+    """
+    t = np.asarray(t_days, float)
+    n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
+    rings = {
+        "n": n_pair,
+        "e1": e1_pair,
+        "step_arcmin": _angle(Z[:-1], Z[1:]) / ARCMIN,
+        "time_days": t,
+        "week": np.floor(t / 7.0).astype(np.int64),
+    }
+    if not (n_pair[:, :2].any() or e1_pair[:, 2].any()):
+        # the other terms of the dot products are exact zeros: the same floats, fewer gathers
+        rings.update(nz=n_pair[:, 2].copy(), e1x=e1_pair[:, 0].copy(), e1y=e1_pair[:, 1].copy())
+    return rings
+
+
+def passage_columns(
+    P, rows, Z, target, reach, strategy, coarse_rings, rings, yc, progress=None, task=None
+):
     """Output columns of the passages of the catalogue rows ``rows`` (no catalogue column).
+
+    ``P`` holds the unit vectors of the sources, ``rows`` the ones to search, ``target``
+    and ``reach`` the row geometry in radians (``alpha + Yc`` and the reach), ``yc`` the
+    row centre; the sweep calls it directly to skip the catalogue columns.
 
     ``rings`` holds per-ring arrays (time, week) and per ring pair (phase frame, step):
     gathered here, so each column is made once, chunk by chunk, while it is in cache.
@@ -424,25 +453,13 @@ def compute_crossings(
     snr = _channels.source_snr(catalog_df, instrument)
     usable = np.flatnonzero(np.isfinite(snr))
     K = len(Z)
-    # The pair is always two consecutive rings: its phase frame and step are computed once
-    # per ring pair of the mission and gathered, not once per passage.
-    n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
-    rings = {
-        "n": n_pair,
-        "e1": e1_pair,
-        "step_arcmin": _angle(Z[:-1], Z[1:]) / ARCMIN,
-        "time_days": t,
-        "week": np.floor(t / 7.0).astype(np.int64),
-    }
-    if not (n_pair[:, :2].any() or e1_pair[:, 2].any()):
-        # the other terms of the dot products are exact zeros: the same floats, fewer gathers
-        rings.update(nz=n_pair[:, 2].copy(), e1x=e1_pair[:, 0].copy(), e1y=e1_pair[:, 1].copy())
+    rings = mission_rings(t, Z)
     # Chunks of sources holding about the same number of passages whatever the mission
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
     parts = [
-        _passage_columns(
+        passage_columns(
             P,
             usable[c0 : c0 + chunk],
             Z,
@@ -459,7 +476,7 @@ def compute_crossings(
     ]
     if not parts:
         parts = [
-            _passage_columns(
+            passage_columns(
                 P, usable[:0], Z, alpha + yc, reach, strategy, coarse_rings, rings, yc, None, None
             )
         ]

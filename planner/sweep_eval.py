@@ -151,79 +151,48 @@ def prepare_sky(catalog: pd.DataFrame, instrument) -> SweepSky:
 # --------------------------------------------------------------------------------------
 # passages of one strategy, reduced to what the weekly sums need
 # --------------------------------------------------------------------------------------
-def _pair_frame(z1, z2):
-    """Phase frame ``(n, e1)`` of the pair ``z1, z2`` (defined for identical axes too).
-
-    The frame :func:`planner.crossings.compute_crossings` gives a passage (same
-    operations, so the same phases), computed only for the passages' pairs.
-    """
-    from planner.geometry import ring_frame
-
-    degenerate = np.linalg.norm(np.cross(z1, z2), axis=-1) < 1e-15
-    if np.any(degenerate):
-        pole = np.array([0.0, 0.0, 1.0])
-        ref = np.cross(z1, pole)
-        ref = np.where(np.linalg.norm(ref, axis=-1, keepdims=True) < 1e-12, [0.0, 1.0, 0.0], ref)
-        # a fake second axis a tiny step away, in the plane through z1 and the pole
-        z2 = np.where(degenerate[..., None], z1 + 1e-6 * np.cross(ref, z1), z2)
-    return ring_frame(z1, z2)
-
-
 def passage_arrays(sky: SweepSky, strategy, mission_days: float, start=None) -> dict:
     """Week, source, phase and step of every passage of ``strategy`` over ``sky``.
 
     Returns ``{"week", "source", "phase_deg", "step_arcmin"}`` (one entry per passage, in
-    the order of ``compute_crossings``: by source, then ring). The pair of rings of a
-    passage is the bracketing neighbour of its best ring (sign change of ``D``) or, for a
-    grazing passage, the neighbour of smaller ``|D|``; the phase and the step are those of
-    that pair, as in :func:`planner.crossings.compute_crossings`.
+    the order of ``compute_crossings``: by source, then ring). The columns come from
+    :func:`planner.crossings.passage_columns`, the function that makes the crossings
+    table's, so the pair of rings, the phase and the step of a passage are the same
+    floats; the catalogue columns and the table are skipped.
     """
     from planner import scanning
-    from planner.crossings import SOURCES_PER_CHUNK_YEAR, find_passages
-    from planner.geometry import angle_between_rad, fold_phase_rad
+    from planner.crossings import SOURCES_PER_CHUNK_YEAR, mission_rings, passage_columns
 
     strategy = strategy.at_start(start)
     t = strategy.ring_times_days(mission_days)
     Z = strategy.ring_axes(mission_days)
-    K = len(Z)
-    target = sky.target_rad
+    rings = mission_rings(t, Z)
     # the chunks of compute_crossings: every work array stays small
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
-    found = []
-    for c0 in range(0, len(sky), chunk):
-        src, k_b, d_b, _ = find_passages(
-            sky.p_ecl[c0 : c0 + chunk], Z, target, sky.reach_rad, strategy=strategy
+    rows = np.arange(len(sky), dtype=np.int64)
+    keys = ("week", "source_index", "phase_deg", "step_arcmin")
+    parts = [
+        passage_columns(
+            sky.p_ecl,
+            rows[c0 : c0 + chunk],
+            Z,
+            sky.target_rad,
+            sky.reach_rad,
+            strategy,
+            None,
+            rings,
+            0.0,
         )
-        found.append((src + c0, k_b, d_b))
-    if found:
-        src, k_b, d_b = (np.concatenate(x) for x in zip(*found, strict=True))
-    else:
-        src, k_b, d_b = np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    src = src.astype(np.int64, copy=False)
-    ps = np.take(sky.p_ecl, src, axis=0)
-
-    def d_at(k):
-        zk = np.take(Z, np.clip(k, 0, K - 1), axis=0)
-        return np.arccos(np.clip(np.einsum("ij,ij->i", ps, zk), -1, 1)) - target
-
-    d_prev = np.where(k_b > 0, d_at(k_b - 1), np.nan)
-    d_next = np.where(k_b < K - 1, d_at(k_b + 1), np.nan)
-    br_prev = d_prev * d_b <= 0
-    br_next = d_next * d_b <= 0
-    prefer_next = np.where(
-        br_prev | br_next,
-        ~br_prev,
-        np.nan_to_num(np.abs(d_next), nan=np.inf) < np.nan_to_num(np.abs(d_prev), nan=np.inf),
-    )
-    ka = np.minimum(k_b, np.where(prefer_next, k_b + 1, k_b - 1))
-    z1, z2 = np.take(Z, ka, axis=0), np.take(Z, ka + 1, axis=0)
-    n, e1 = _pair_frame(z1, z2)
-    psi = fold_phase_rad(np.arctan2(np.einsum("ij,ij->i", ps, n), np.einsum("ij,ij->i", ps, e1)))
+        for c0 in range(0, max(len(sky), 1), chunk)
+    ]
+    cols = {
+        k: parts[0][k] if len(parts) == 1 else np.concatenate([x[k] for x in parts]) for k in keys
+    }
     return {
-        "week": np.floor(np.take(t, k_b) / 7.0).astype(np.int64),
-        "source": src,
-        "phase_deg": np.rad2deg(psi),
-        "step_arcmin": angle_between_rad(z1, z2) / ARCMIN,
+        "week": cols["week"],
+        "source": cols["source_index"],
+        "phase_deg": cols["phase_deg"],
+        "step_arcmin": cols["step_arcmin"],
     }
 
 
