@@ -141,6 +141,15 @@ def source_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     catalogue builder uses (ecliptic: ``BarycentricTrueEcliptic``, equinox J2000).
     """
     out = pd.DataFrame(index=df.index)
+    for col, values in _coordinate_arrays(df).items():
+        out[col] = values
+    return out
+
+
+def _coordinate_arrays(df: pd.DataFrame) -> dict:
+    """:func:`source_coordinates` as float arrays (the catalogue's own when it has them)."""
+    cols = ("elon_deg", "elat_deg", "glon_deg", "glat_deg")
+    out = {}
     need_ecl = not {"elon_deg", "elat_deg"} <= set(df.columns)
     need_gal = not {"glon_deg", "glat_deg"} <= set(df.columns)
     if need_ecl or need_gal:
@@ -158,10 +167,10 @@ def source_coordinates(df: pd.DataFrame) -> pd.DataFrame:
         if need_gal:
             g = c.galactic
             out["glon_deg"], out["glat_deg"] = g.l.deg, g.b.deg
-    for col in ("elon_deg", "elat_deg", "glon_deg", "glat_deg"):
+    for col in cols:
         if col not in out:
             out[col] = df[col].to_numpy(float)
-    return out
+    return {c: out[c] for c in cols}
 
 
 def with_coordinates(df: pd.DataFrame) -> pd.DataFrame:
@@ -234,34 +243,97 @@ def find_passages(
     (:mod:`planner.passages`); ``coarse_rings`` (default: from the trajectory's curvature)
     changes only the speed.
     """
+    return find_passages_and_pairs(
+        P,
+        Z,
+        target_rad,
+        reach_rad,
+        strategy=strategy,
+        coarse_rings=coarse_rings,
+        progress=progress,
+        task=task,
+    )[:4]
+
+
+def find_passages_and_pairs(
+    P, Z, target_rad, reach_rad, *, strategy=None, coarse_rings=None, progress=None, task=None
+):
+    """:func:`find_passages` plus the pair of rings of each passage.
+
+    Returns ``(src, ring, d, n_rings, ring2, bracketed)``; ``ring2`` and ``bracketed`` are
+    :func:`planner.passages.pair_rings` (the search has most of them at hand).
+    """
     c_lo, c_hi = passages.band(target_rad, reach_rad)
     if len(P) == 0:
         e = np.zeros(0, np.int64)
-        return e, e, np.zeros(0), e
+        return e, e, np.zeros(0), e, e, np.zeros(0, bool)
     motion = _ecliptic_motion(strategy, Z) if strategy is not None else None
     if motion is not None and coarse_rings is None:
         # chunks of sources: the closed form's work arrays stay small (memory follows
         # the passages found, not sources x revolutions)
         parts = []
         for s0 in range(0, len(P), ECLIPTIC_CHUNK):
-            part = passages.ecliptic_runs(
-                P[s0 : s0 + ECLIPTIC_CHUNK], Z, motion[0], motion[1], c_lo, c_hi
+            part = passages.ecliptic_passages(
+                P[s0 : s0 + ECLIPTIC_CHUNK], Z, motion[0], motion[1], c_lo, c_hi, target_rad
             )
             parts.append((part[0] + s0, *part[1:]))
             if progress is not None:
                 progress.advance(task, min(ECLIPTIC_CHUNK, len(P) - s0))
-        runs = tuple(np.concatenate(x) for x in zip(*parts, strict=True))
-    else:
-        m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
-        runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)
+        if len(parts) == 1:
+            src, first, last, ring, d, ring2, bracketed = parts[0]
+        else:
+            src, first, last, ring, d, ring2, bracketed = (
+                np.concatenate(x) for x in zip(*parts, strict=True)
+            )
+        return src, ring, d, last - first + 1, ring2, bracketed
+    m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
+    runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)
     src, first, last = runs[:3]
-    ring, d = passages.best_rings(P, Z, *runs, target_rad, c_lo, c_hi)
-    return src, ring, d, last - first + 1
+    ring, d, ring2, bracketed = passages.best_rings(P, Z, *runs, target_rad, c_lo, c_hi, pairs=True)
+    rest = np.flatnonzero(~bracketed)
+    if len(rest):
+        ring2[rest], bracketed[rest] = passages.pair_rings(
+            P, Z, src[rest], ring[rest], d[rest], target_rad
+        )
+    return src, ring, d, last - first + 1, ring2, bracketed
 
 
-def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, progress, task):
-    """Passages of the catalogue rows ``rows`` with their pair, phase and step."""
-    src, k_b, d_b, n_rings = find_passages(
+def mission_rings(t_days, Z) -> dict:
+    """Per-ring arrays of a mission, gathered by :func:`passage_columns`.
+
+    ``time_days`` and ``week`` per ring; per pair of consecutive rings the phase frame
+    (``n``, ``e1``) and the step (``step_arcmin``). The pair of a passage is always two
+    consecutive rings, so these are computed once per ring pair of the mission and
+    gathered, not once per passage.
+    """
+    t = np.asarray(t_days, float)
+    n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
+    rings = {
+        "n": n_pair,
+        "e1": e1_pair,
+        "step_arcmin": _angle(Z[:-1], Z[1:]) / ARCMIN,
+        "time_days": t,
+        "week": np.floor(t / 7.0).astype(np.int64),
+    }
+    if not (n_pair[:, :2].any() or e1_pair[:, 2].any()):
+        # the other terms of the dot products are exact zeros: the same floats, fewer gathers
+        rings.update(nz=n_pair[:, 2].copy(), e1x=e1_pair[:, 0].copy(), e1y=e1_pair[:, 1].copy())
+    return rings
+
+
+def passage_columns(
+    P, rows, Z, target, reach, strategy, coarse_rings, rings, yc, progress=None, task=None
+):
+    """Output columns of the passages of the catalogue rows ``rows`` (no catalogue column).
+
+    ``P`` holds the unit vectors of the sources, ``rows`` the ones to search, ``target``
+    and ``reach`` the row geometry in radians (``alpha + Yc`` and the reach), ``yc`` the
+    row centre; the sweep calls it directly to skip the catalogue columns.
+
+    ``rings`` holds per-ring arrays (time, week) and per ring pair (phase frame, step):
+    gathered here, so each column is made once, chunk by chunk, while it is in cache.
+    """
+    src, k_b, d_b, n_rings, k2, bracketed = find_passages_and_pairs(
         np.take(P, rows, axis=0),
         Z,
         target,
@@ -271,37 +343,31 @@ def _passage_columns(P, rows, Z, target, reach, strategy, coarse_rings, frames, 
         progress=progress,
         task=task,
     )
-    s_b = np.take(rows, src).astype(np.int64)
-    K = len(Z)
-    Ps = np.take(P, s_b, axis=0)
-
-    # The pair: the bracketing neighbour (sign change of D) or, for grazing passages, the
-    # neighbour of smaller |D|.
-    def d_at(k):
-        zk = np.take(Z, np.clip(k, 0, K - 1), axis=0)
-        return np.arccos(np.clip(np.einsum("ij,ij->i", Ps, zk), -1, 1)) - target
-
-    d_prev = np.where(k_b > 0, d_at(k_b - 1), np.nan)
-    d_next = np.where(k_b < K - 1, d_at(k_b + 1), np.nan)
-    br_prev = d_prev * d_b <= 0
-    br_next = d_next * d_b <= 0
-    bracketed = br_prev | br_next
-    prefer_next = np.where(
-        bracketed,
-        ~br_prev,
-        np.nan_to_num(np.abs(d_next), nan=np.inf) < np.nan_to_num(np.abs(d_prev), nan=np.inf),
-    )
-    k2 = np.where(prefer_next, k_b + 1, k_b - 1)
+    s_b = np.take(rows, src)
     ka = np.minimum(k_b, k2)
-    n_pair, e1_pair, step_pair = frames
-    psi = geometry.fold_phase_rad(
-        np.arctan2(
-            np.einsum("ij,ij->i", Ps, np.take(n_pair, ka, axis=0)),
-            np.einsum("ij,ij->i", Ps, np.take(e1_pair, ka, axis=0)),
-        )
-    )
-    step = np.take(step_pair, ka)
-    return s_b, k_b, k2, d_b, n_rings, bracketed, psi, step
+    # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
+    if "nz" in rings:  # spin axes in the ecliptic: n along the pole, e1 in the ecliptic
+        Ps = np.take(P, s_b, axis=0)
+        pn = Ps[:, 2] * np.take(rings["nz"], ka)
+        pe = Ps[:, 0] * np.take(rings["e1x"], ka) + Ps[:, 1] * np.take(rings["e1y"], ka)
+    else:
+        Ps = np.take(P, s_b, axis=0)
+        pn = np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))
+        pe = np.einsum("ij,ij->i", Ps, np.take(rings["e1"], ka, axis=0))
+    psi = np.arctan2(np.abs(pn), np.abs(pe))
+    return {
+        "source_index": s_b.astype(np.int64, copy=False),
+        "ring": k_b.astype(np.int64, copy=False),
+        "ring2": k2.astype(np.int64, copy=False),
+        "time_days": np.take(rings["time_days"], k_b),
+        "week": np.take(rings["week"], k_b),
+        "phase_deg": np.rad2deg(psi),
+        "cross_scan_arcmin": (d_b + yc) / ARCMIN,
+        "row_offset_arcmin": d_b / ARCMIN,
+        "step_arcmin": np.take(rings["step_arcmin"], ka),
+        "passage_rings": n_rings.astype(np.int64, copy=False),
+        "bracketed": bracketed,
+    }
 
 
 def compute_crossings(
@@ -367,18 +433,15 @@ def compute_crossings(
 
     t = strategy.ring_times_days(mission_days)
     Z = strategy.ring_axes(mission_days)
-    coords = source_coordinates(catalog_df)
-    P = scanning.lonlat_to_vec(
-        np.deg2rad(coords["elon_deg"].to_numpy(float)),
-        np.deg2rad(coords["elat_deg"].to_numpy(float)),
-    )
-    bad = ~np.all(np.isfinite(P), axis=1)
-    if bad.any():
-        row = int(np.flatnonzero(bad)[0])
+    coords = _coordinate_arrays(catalog_df)
+    lon, lat = coords["elon_deg"], coords["elat_deg"]
+    if not (np.isfinite(lon).all() and np.isfinite(lat).all()):
+        row = int(np.flatnonzero(~(np.isfinite(lon) & np.isfinite(lat)))[0])
         raise InputError(
             f"{catalog_df.attrs.get('path', 'catalogue')}: row {row + 1}: non-finite position; "
             "expected finite ra_deg/dec_deg"
         )
+    P = scanning.lonlat_to_vec(np.deg2rad(lon), np.deg2rad(lat))
     alpha = np.deg2rad(float(instrument.boresight_deg))
     yc, reach = row_geometry_rad(instrument, reach_arcmin)
     task = None
@@ -390,64 +453,49 @@ def compute_crossings(
     snr = _channels.source_snr(catalog_df, instrument)
     usable = np.flatnonzero(np.isfinite(snr))
     K = len(Z)
-    # The pair is always two consecutive rings: its phase frame and step are computed once
-    # per ring pair of the mission and gathered, not once per passage.
-    n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
-    step_pair = _angle(Z[:-1], Z[1:])
+    rings = mission_rings(t, Z)
     # Chunks of sources holding about the same number of passages whatever the mission
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
-    cols = []
-    for c0 in range(0, len(usable), chunk):
-        rows = usable[c0 : c0 + chunk]
-        cols.append(
-            _passage_columns(
-                P,
-                rows,
-                Z,
-                alpha + yc,
-                reach,
-                strategy,
-                coarse_rings,
-                (n_pair, e1_pair, step_pair),
-                progress,
-                task,
+    parts = [
+        passage_columns(
+            P,
+            usable[c0 : c0 + chunk],
+            Z,
+            alpha + yc,
+            reach,
+            strategy,
+            coarse_rings,
+            rings,
+            yc,
+            progress,
+            task,
+        )
+        for c0 in range(0, len(usable), chunk)
+    ]
+    if not parts:
+        parts = [
+            passage_columns(
+                P, usable[:0], Z, alpha + yc, reach, strategy, coarse_rings, rings, yc, None, None
             )
-        )
-    if cols:
-        s_b, k_b, k2, d_b, n_rings, bracketed, psi, step = (
-            np.concatenate(x) for x in zip(*cols, strict=True)
-        )
-    else:
-        s_b, k_b, k2, n_rings = (np.zeros(0, np.int64) for _ in range(4))
-        d_b, psi, step = (np.zeros(0) for _ in range(3))
-        bracketed = np.zeros(0, bool)
-    time_days = np.take(t, k_b)
-
+        ]
+    cols = {
+        c: (parts[0][c] if len(parts) == 1 else np.concatenate([x[c] for x in parts]))
+        for c in parts[0]
+    }
+    del parts
+    s_b = cols["source_index"]
+    # the catalogue's columns, gathered once for all passages
+    cols["name"] = _take_column(catalog_df["name"], s_b)
+    cols["class"] = _take_column(catalog_df["class"], s_b)
+    cols["snr"] = np.take(snr, s_b)
+    cols["ra_deg"] = np.take(catalog_df["ra_deg"].to_numpy(float), s_b)
+    cols["dec_deg"] = np.take(catalog_df["dec_deg"].to_numpy(float), s_b)
+    for c in ("glon_deg", "glat_deg", "elon_deg", "elat_deg"):
+        cols[c] = np.take(coords[c], s_b)
     out = pd.DataFrame(
-        {
-            "source_index": s_b.astype(np.int64, copy=False),
-            "name": _take_column(catalog_df["name"], s_b),
-            "class": _take_column(catalog_df["class"], s_b),
-            "ring": k_b.astype(np.int64, copy=False),
-            "ring2": k2.astype(np.int64, copy=False),
-            "time_days": time_days,
-            "week": np.floor(time_days / 7.0).astype(np.int64, copy=False),
-            "phase_deg": np.rad2deg(psi),
-            "cross_scan_arcmin": (d_b + yc) / ARCMIN,
-            "row_offset_arcmin": d_b / ARCMIN,
-            "step_arcmin": step / ARCMIN,
-            "passage_rings": n_rings.astype(np.int64, copy=False),
-            "bracketed": bracketed,
-            "snr": np.take(snr, s_b),
-            "ra_deg": np.take(catalog_df["ra_deg"].to_numpy(float), s_b),
-            "dec_deg": np.take(catalog_df["dec_deg"].to_numpy(float), s_b),
-            "glon_deg": np.take(coords["glon_deg"].to_numpy(float), s_b),
-            "glat_deg": np.take(coords["glat_deg"].to_numpy(float), s_b),
-            "elon_deg": np.take(coords["elon_deg"].to_numpy(float), s_b),
-            "elat_deg": np.take(coords["elat_deg"].to_numpy(float), s_b),
-        },
+        {c: cols[c] for c in OUTPUT_COLUMNS},
         columns=OUTPUT_COLUMNS,
         # every column is a fresh array: no copy into consolidated blocks (a 2-million
         # passage table spent more time there than in the search)
@@ -473,6 +521,7 @@ __all__ = [
     "REQUIRED_COLUMNS",
     "compute_crossings",
     "find_passages",
+    "find_passages_and_pairs",
     "with_coordinates",
     "phase_folded_rad",
     "require_columns",
