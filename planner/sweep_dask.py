@@ -249,14 +249,17 @@ def workers_are_local(client) -> bool:
     from urllib.parse import urlsplit
 
     try:
-        workers = list(client.scheduler_info()["workers"])
+        info = client.scheduler_info()
+        workers = list(info["workers"])
+        # the scheduler too: workers on a remote machine's loopback look local otherwise
+        addresses = [info["address"], *workers]
     except Exception:  # noqa: BLE001 - then the client writes the parts
         return False
     if not workers:
         return False
     local = _local_addresses()
     try:
-        return all(urlsplit(w).hostname in local for w in workers)
+        return all(urlsplit(a).hostname in local for a in addresses)
     except ValueError:
         return False
 

@@ -1030,13 +1030,13 @@ def test_resume_after_a_partial_worker_written_sweep(tmp_path):
 
 
 class _FakeClient:
-    def __init__(self, workers=None, error=None):
-        self.workers, self.error = workers, error
+    def __init__(self, workers=None, error=None, scheduler="tcp://127.0.0.1:40000"):
+        self.workers, self.error, self.scheduler = workers, error, scheduler
 
     def scheduler_info(self):
         if self.error:
             raise self.error
-        return {"workers": {w: {} for w in self.workers}}
+        return {"address": self.scheduler, "workers": {w: {} for w in self.workers}}
 
 
 def test_workers_are_local_only_when_every_worker_is_on_this_machine():
@@ -1047,6 +1047,8 @@ def test_workers_are_local_only_when_every_worker_is_on_this_machine():
     assert not sweep_dask.workers_are_local(_FakeClient([*local, "tcp://192.0.2.7:40003"]))
     assert not sweep_dask.workers_are_local(_FakeClient([]))
     assert not sweep_dask.workers_are_local(_FakeClient(error=OSError("gone")))
+    # a remote scheduler whose workers listen on that machine's loopback
+    assert not sweep_dask.workers_are_local(_FakeClient(local, scheduler="tcp://192.0.2.8:8786"))
 
 
 def test_string_dictionary_parquet_reads_back_the_same(tmp_path):
