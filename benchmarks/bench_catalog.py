@@ -34,22 +34,24 @@ def _child(mc: int) -> None:
 
     t_import = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as d:
-        t2 = time.perf_counter()
+        t2, c2 = time.perf_counter(), time.process_time()
         res = build_catalog(sky="synthetic", out_dir=d, n_mc=mc)
-        wall = time.perf_counter() - t2
+        wall, cpu = time.perf_counter() - t2, time.process_time() - c2
         sizes = {k: os.path.getsize(p) for k, p in res.paths.items()}
     # peak of the build alone (before the stand-alone sky below adds its own arrays)
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     make_synthetic_sky()
-    t_sky = time.perf_counter() - t1
+    t_sky, cpu_sky = time.perf_counter() - t1, time.process_time() - c1
     s = res.summary
     print(
         json.dumps(
             {
                 "import_s": t_import,
                 "synthetic_sky_s": t_sky,
+                "synthetic_sky_cpu_s": cpu_sky,
                 "build_wall_s": wall,
+                "build_cpu_s": cpu,
                 "stages_s": s["timings_s"],
                 "rows": s["rows_read"],
                 "selected": s["selected"],
@@ -96,8 +98,10 @@ def main() -> int:
         r = json.loads(out.strip().splitlines()[-1])
         stages = ", ".join(f"{k} {v:.2f}" for k, v in r["stages_s"].items())
         print(
-            f"[{i + 1}] library build: {r['build_wall_s']:.2f} s wall ({stages}); "
-            f"synthetic sky alone {r['synthetic_sky_s']:.2f} s; imports {r['import_s']:.2f} s; "
+            f"[{i + 1}] library build: {r['build_wall_s']:.2f} s wall, "
+            f"{r['build_cpu_s']:.2f} s CPU ({stages}); synthetic sky alone "
+            f"{r['synthetic_sky_s']:.2f} s wall, {r['synthetic_sky_cpu_s']:.2f} s CPU; "
+            f"imports {r['import_s']:.2f} s; "
             f"SED {r['sed_us_per_source']:.0f} us/source over {r['selected']:,} selected; "
             f"peak RSS {r['peak_rss_mb']:.0f} MB"
         )

@@ -18,9 +18,11 @@ galaxy count):
 - ``star``: stellar photospheres (Rayleigh-Jeans colours, the stellar control sample);
 - ``evolved``: dusty evolved (AGB) stars, placed as the tabulated evolved-star target;
 - ``compact_hii``: compact HII regions / star-forming cores, beta = 2.3 greybodies with a
-  hot-dust excess at 12/25 um, placed as the tabulated compact-HII target;
-- ``galaxy``: isotropic, Euclidean counts in S60, colours S25/S60 and S60/S100 drawn from
-  real IRAS galaxies (DustPedia and RIFSCz);
+  hot-dust excess at 12/25 um, a broken power law in their 350 um flux, placed as the
+  tabulated compact-HII target;
+- ``galaxy``: isotropic, Euclidean counts in S60 (flatter above a fitted break: the
+  local excess of bright galaxies), colours S25/S60 and S60/S100 drawn from real IRAS
+  galaxies (DustPedia and RIFSCz);
 - ``cirrus``: cold, extended, confused detections (mostly 100 um only, poor grades).
 
 No source lies in the IRAS coverage gaps. The PSCz-like list masks the gaps and a zone of
@@ -33,7 +35,13 @@ true flux), a band detected below 1.6 x its limit is moderate (``q = 2``),
 else high (``q = 3``). Errors are generated as IRAS-style integer percents and converted to
 Jy. The correlation grade (A-E) follows a latent correlation coefficient that drops with
 the source's extent (more at 100 um, where the beam is largest), with low SNR and with a
-per-band random term.
+per-band random term (a Weibull variate; exponential except at 100 um).
+
+Variance reduction: within a population, the quantiles that decide the calibrated counts
+(flux, colours or temperature, extent, the 100 um grade term, the 60/100 um noise; for
+galaxies also the position, the 25 um noise and the calibration error) are one randomised
+Halton set rather than independent draws, so counts above a threshold sit near their
+expectation and one seed meets the targets; other seeds scatter less than Poisson.
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ from importlib import resources
 
 import numpy as np
 import pandas as pd
+from scipy.special import ndtri
 
 from catalog.errors import InputError
 
@@ -104,6 +113,15 @@ def galaxy_colour_table() -> dict[str, np.ndarray]:
 
 
 @cache
+def _colour_window_order(k: int) -> np.ndarray:
+    """Per window of ``k`` neighbours in S60 (by its first index), the order of its
+    galaxies from the warmest to the coldest S60/S100, shape (m - k + 1, k)."""
+    c = galaxy_colour_table()["log_s60_s100"]
+    win = np.lib.stride_tricks.sliding_window_view(c, k)
+    return np.argsort(-win, axis=1, kind="stable")
+
+
+@cache
 def galactic_position_targets() -> dict[str, dict[str, np.ndarray]]:
     """Tabulated target CDFs in ``l`` and ``|b|`` of the galactic calibrator populations.
 
@@ -129,6 +147,50 @@ def _greybody_shape(lam_um, t_k, beta):
     """S_nu of a greybody up to a constant: nu^(3+beta) / (exp(h nu / k T) - 1)."""
     x = _HC_K_UM / (lam_um * t_k)
     return lam_um ** (-(3.0 + beta)) / np.expm1(np.minimum(x, 700.0))
+
+
+_HALTON_BASES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37)
+
+
+def _halton(rng, n, dims):
+    """n points of a randomised Halton sequence in [0, 1)^dims, shape (dims, n).
+
+    Variance reduction: the quantiles that decide a population's counts (flux,
+    temperature or colours, extent, grade and noise terms) are spread evenly over their
+    joint distribution (a low-discrepancy set, not independent draws), so the number of
+    sources in any flux/colour range sits near its expectation. Randomised by a random
+    start and a random permutation of the digits per base and digit position, so each
+    point is still uniform and every seed gives a different set.
+    """
+    start = int(rng.integers(0, 2**20))
+    idx = np.arange(start, start + n, dtype=np.int64)
+    out = np.empty((dims, n))
+    for d, base in enumerate(_HALTON_BASES[:dims]):
+        i = idx.copy()
+        x = np.zeros(n)
+        scale = 1.0 / base
+        while True:
+            digit = i % base
+            x += rng.permutation(base)[digit] * scale
+            i //= base
+            scale /= base
+            if scale < 1e-16 or not i.any():
+                # the remaining (zero) digits, scrambled too: a uniform offset below scale
+                x += rng.random(n) * scale * base
+                break
+        out[d] = x
+    return np.clip(out, 1e-12, np.nextafter(1.0, 0.0))
+
+
+def _broken_power_law(u, s_min, slope, s_break=np.inf, slope_bright=None):
+    """Flux of quantile ``u`` of N(>S) ~ S^-slope above ``s_min``, S^-slope_bright above
+    ``s_break`` (continuous at the break)."""
+    y = 1.0 - np.asarray(u, dtype=float)  # survival fraction, in (0, 1]
+    s = s_min * y ** (-1.0 / slope)
+    if slope_bright is None or not np.isfinite(s_break):
+        return s
+    y_b = (s_break / s_min) ** (-slope)
+    return np.where(y > y_b, s, s_break * (y / y_b) ** (-1.0 / slope_bright))
 
 
 def _sphere_lat_deg(rng, n):
@@ -228,61 +290,91 @@ def _star_population(rng, n, p):
         return _wrap_lon(lon), _plane_lat_deg(r, m, q["b_scale_deg"])
 
     l_deg, b_deg = _positions_outside_gaps(rng, n, draw, p)
-    s12 = q["s12_min_jy"] * rng.random(n) ** (-1.0 / q["s12_slope"])
-    c1 = rng.normal(-0.62, 0.05, n)  # log10(S25/S12)
-    c2 = rng.normal(-0.74, 0.08, n)  # log10(S60/S25)
-    c3 = rng.normal(-0.42, 0.10, n)  # log10(S100/S60)
+    u = _halton(rng, n, 6)
+    s12 = _broken_power_law(u[0], q["s12_min_jy"], q["s12_slope"])
+    c1 = -0.62 + 0.05 * ndtri(u[1])  # log10(S25/S12)
+    c2 = -0.74 + 0.08 * ndtri(u[2])  # log10(S60/S25)
+    c3 = -0.42 + 0.10 * ndtri(u[3])  # log10(S100/S60)
     s25 = s12 * 10**c1
     s60 = s25 * 10**c2
     s100 = s60 * 10**c3
     ext = rng.exponential(q["ext_scale"], n)
-    return l_deg, b_deg, np.stack([s12, s25, s60, s100]), ext
+    return (
+        l_deg,
+        b_deg,
+        np.stack([s12, s25, s60, s100]),
+        ext,
+        {"grade_100": u[4], "noise_100": u[5]},
+    )
 
 
 def _evolved_population(rng, n, p):
     """Dusty evolved (AGB) stars: circumstellar shells, red colours, tabulated positions."""
     q = p["evolved"]
     l_deg, b_deg = _positions_outside_gaps(rng, n, lambda r, m: _from_table(r, "evolved", m), p)
-    s12 = q["s12_min_jy"] * rng.random(n) ** (-1.0 / q["s12_slope"])
-    c1 = rng.normal(-0.10, 0.20, n)
-    c2 = rng.normal(-0.50, 0.20, n)
-    c3 = rng.normal(q["log_s100_s60_mean"], q["log_s100_s60_sigma"], n)
+    u = _halton(rng, n, 6)
+    s12 = _broken_power_law(u[0], q["s12_min_jy"], q["s12_slope"])
+    c1 = -0.10 + 0.20 * ndtri(u[1])
+    c2 = -0.50 + 0.20 * ndtri(u[2])
+    c3 = q["log_s100_s60_mean"] + q["log_s100_s60_sigma"] * ndtri(u[3])
     s25 = s12 * 10**c1
     s60 = s25 * 10**c2
     s100 = s60 * 10**c3
     ext = rng.exponential(q["ext_scale"], n)
-    return l_deg, b_deg, np.stack([s12, s25, s60, s100]), ext
+    return (
+        l_deg,
+        b_deg,
+        np.stack([s12, s25, s60, s100]),
+        ext,
+        {"grade_100": u[4], "noise_100": u[5]},
+    )
 
 
 def _compact_hii_population(rng, n, p):
-    """Compact HII regions / star-forming cores: beta = 2.3 greybodies, S100 a power law."""
+    """Compact HII regions / star-forming cores: beta = 2.3 greybodies whose 350 um
+    (857 GHz) flux follows a broken power law, with a temperature law in that flux."""
     q = p["compact_hii"]
     l_deg, b_deg = _positions_outside_gaps(rng, n, lambda r, m: _from_table(r, "compact_hii", m), p)
-    s100 = q["s100_min_jy"] * rng.random(n) ** (-1.0 / q["s100_slope"])
-    s100 = np.minimum(s100, q["s100_max_jy"])
-    # Brighter compact sources are warmer (more luminous embedded stars heat their dust).
-    t_mid = q["t_mean_k"] + q["t_per_dex_k"] * np.log10(s100 / 100.0)
-    t_k = np.clip(t_mid + q["t_sigma_k"] * rng.normal(0.0, 1.0, n), q["t_min_k"], q["t_max_k"])
-    shape = np.stack([_greybody_shape(lam, t_k, q["beta"]) for lam in BANDS_UM])
-    s = s100 * shape / shape[3]
+    u = _halton(rng, n, 7)
+    # The counts are set at 350 um, where the calibrators are used: a broken power law
+    # (the bright end of the Galaxy's star-forming regions is steeper than the faint end).
+    s350 = _broken_power_law(
+        u[0], q["s350_min_jy"], q["s350_slope"], q["s350_break_jy"], q["s350_slope_bright"]
+    )
+    # Temperature: a trend with the 350 um flux and a Gaussian scatter.
+    t_mid = q["t_mean_k"] + q["t_per_dex_k"] * np.log10(s350 / 10.0)
+    t_k = np.clip(t_mid + q["t_sigma_k"] * ndtri(u[1]), q["t_min_k"], q["t_max_k"])
+    shape = np.stack([_greybody_shape(lam, t_k, q["beta"]) for lam in (*BANDS_UM, 350)])
+    s100 = np.minimum(s350 * shape[3] / shape[4], q["s100_max_jy"])
+    s = s100 * shape[:4] / shape[3]
     # Hot dust / PAH excess at 12 and 25 um (ultracompact HII colours are red at 12-25 um).
-    excess = rng.normal(-1.2, 0.4, n)
+    excess = -1.2 + 0.4 * ndtri(u[3])
     s[0] += s100 * 10 ** (excess - 0.3)
     s[1] += s100 * 10**excess
-    ext = rng.exponential(q["ext_scale"], n)
-    return l_deg, b_deg, s, ext
+    ext = -q["ext_scale"] * np.log1p(-u[2])
+    return l_deg, b_deg, s, ext, {"grade_100": u[4], "noise_60": u[5], "noise_100": u[6]}
 
 
 def _galaxy_population(rng, n, p):
     """Isotropic galaxies, Euclidean counts at 60 um, colours of real IRAS galaxies."""
     q = p["galaxy"]
-
-    def draw(r, m):
-        return r.uniform(0.0, 360.0, m), _sphere_lat_deg(r, m)
-
-    l_deg, b_deg = _positions_outside_gaps(rng, n, draw, p)
-    # N(>S) ~ S^-slope  <=>  S = S_min U^(-1/slope)
-    s60 = q["s60_min_jy"] * rng.random(n) ** (-1.0 / q["s60_slope"])
+    # Positions are two more quantiles of the same set (uniform in l and sin b), so that
+    # the share behind the PSCz mask sits near its expectation at every flux too; the
+    # points in the coverage gaps are dropped (the rest stay evenly spread).
+    m = int(n * 1.06) + 64
+    while True:
+        u = _halton(rng, m, 12)
+        l_deg, b_deg = 360.0 * u[4], np.degrees(np.arcsin(2.0 * u[5] - 1.0))
+        keep = np.flatnonzero(~in_coverage_gap(l_deg, b_deg, p))[:n]
+        if keep.size == n:
+            break
+        m = 2 * m
+    u, l_deg, b_deg = u[:, keep], l_deg[keep], b_deg[keep]
+    # Euclidean N(>S) ~ S^-1.5 at 60 um, flatter above a break: the local excess of bright
+    # galaxies (the Local Supercluster) over a uniform universe.
+    s60 = _broken_power_law(
+        u[0], q["s60_min_jy"], q["s60_slope"], q["s60_break_jy"], q["s60_slope_bright"]
+    )
     tab = galaxy_colour_table()
     # Colours of a real galaxy of similar S60: one of the ``colour_neighbours`` sample
     # galaxies nearest in S60 (nearby bright galaxies are colder than faint distant ones).
@@ -290,22 +382,31 @@ def _galaxy_population(rng, n, p):
     m = tab["log_s60_s100"].size
     centre = np.searchsorted(tab["log_s60_jy"], np.log10(s60))
     start = np.clip(centre - k // 2, 0, m - k)
-    pick = start + rng.integers(0, k, n)
+    # within the window, the quantile runs from the warmest to the coldest S60/S100 (so the
+    # evenly spread quantiles give evenly spread colours, not a random permutation of them)
+    j = np.minimum((u[1] * k).astype(np.int64), k - 1)
+    pick = start + _colour_window_order(k)[start, j]
     jit = q["colour_jitter_dex"]
     c60_100 = tab["log_s60_s100"][pick] + rng.normal(0.0, jit, n)
     c25_60 = tab["log_s25_s60"][pick] + rng.normal(0.0, jit, n)
     # A 3-sigma bound in the sample: the true colour lies below it.
     bound = ~tab["s25_detected"][pick]
-    c25_60 = np.where(bound, c25_60 - np.abs(rng.normal(0.0, q["s25_bound_drop_dex"], n)), c25_60)
+    # |N(0, drop)| from its quantile: the half-normal's inverse CDF
+    drop = q["s25_bound_drop_dex"] * ndtri(0.5 + 0.5 * u[9])
+    c25_60 = np.where(bound, c25_60 - drop, c25_60)
     s100 = s60 / 10**c60_100
     s25 = s60 * 10**c25_60
     # PAH emission dominates 12 um in normal galaxies: tie it to the 25 um flux.
     s12 = s25 * 10 ** rng.normal(0.0, 0.15, n)
     # Nearby (bright) galaxies are slightly resolved by IRAS.
-    ext = rng.exponential(q["ext_scale"], n) + q["ext_bright"] * np.clip(
+    ext = -q["ext_scale"] * np.log1p(-u[2]) + q["ext_bright"] * np.clip(
         np.log10(s60 / 5.0), 0.0, None
     )
-    return l_deg, b_deg, np.stack([s12, s25, s60, s100]), ext
+    return (
+        l_deg, b_deg, np.stack([s12, s25, s60, s100]), ext,
+        {"grade_100": u[3], "noise_60": u[6], "noise_100": u[7], "noise_25": u[8],
+         "cal_60": u[10], "cal_100": u[11]},
+    )  # fmt: skip
 
 
 def _cirrus_population(rng, n, p):
@@ -321,7 +422,7 @@ def _cirrus_population(rng, n, p):
     shape = np.stack([_greybody_shape(lam, t_k, 2.0) for lam in BANDS_UM])
     s = s100 * shape / shape[3]
     ext = 0.05 + rng.exponential(0.04, n)
-    return l_deg, b_deg, s, ext
+    return l_deg, b_deg, s, ext, None
 
 
 _MAKERS = {
@@ -333,8 +434,13 @@ _MAKERS = {
 }
 
 
-def _measure(rng, s_true, b_deg, ext, grades: dict | None = None, limits_jy=None):
-    """Observe true fluxes (4, n): quoted flux, percent error, quality, grade per band."""
+def _measure(rng, s_true, b_deg, ext, grades: dict | None = None, limits_jy=None, grade_u=None):
+    """Observe true fluxes (4, n): quoted flux, percent error, quality, grade per band.
+
+    ``grade_u``, optional: ``{"grade_100": u, "noise_60": u, "cal_60": u, ...}``,
+    quantiles (n,) of the sources' random grade term, noise or calibration error in a
+    band, from the population's
+    evenly spread set (the other bands and terms are independent draws)."""
     g = grades or _params_cached()["grades"]
     nominal = [DETECTION_LIMIT_JY[b] for b in BANDS_UM] if limits_jy is None else limits_jy
     n = s_true.shape[1]
@@ -342,7 +448,16 @@ def _measure(rng, s_true, b_deg, ext, grades: dict | None = None, limits_jy=None
     confusion = np.array([1.0, 1.0, 4.0, 6.0])[:, None]  # confusion grows with wavelength
     lim = np.asarray(nominal, dtype=float)[:, None] * (1.0 + confusion * plane)
     sigma = lim / 4.0
-    meas = s_true * (1.0 + rng.normal(0.0, 0.05, (4, n))) + rng.normal(0.0, 1.0, (4, n)) * sigma
+    given = {} if grade_u is None else grade_u
+    noise = rng.normal(0.0, 1.0, (4, n))
+    for key, u in given.items():
+        if key.startswith("noise_"):
+            noise[BANDS_UM.index(int(key[6:]))] = ndtri(u)
+    cal = rng.normal(0.0, 1.0, (4, n))
+    for key, u in given.items():
+        if key.startswith("cal_"):
+            cal[BANDS_UM.index(int(key[4:]))] = ndtri(u)
+    meas = s_true * (1.0 + 0.05 * cal) + noise * sigma
     detected = meas >= lim
     # Every PSC source is detected in at least one band: keep its best band.
     none = ~detected.any(axis=0)
@@ -368,7 +483,14 @@ def _measure(rng, s_true, b_deg, ext, grades: dict | None = None, limits_jy=None
     k_snr = np.asarray(g["k_snr"], dtype=float)[:, None]
     scatter = np.asarray(g["scatter"], dtype=float)[:, None]
     cc = 1.0 - ext[None, :] * band_ext - k_snr / np.maximum(snr, 0.5)
-    cc -= rng.exponential(1.0, (4, n)) * scatter
+    # Weibull of shape k (k = 1: exponential); k < 1 gives the longer tail of poorly
+    # correlated detections seen in the control sample at 100 um.
+    shape = np.asarray(g.get("scatter_shape", [1.0] * 4), dtype=float)[:, None]
+    w = rng.exponential(1.0, (4, n))
+    for key, u in given.items():
+        if key.startswith("grade_"):
+            w[BANDS_UM.index(int(key[6:]))] = -np.log1p(-np.asarray(u, dtype=float))
+    cc -= w ** (1.0 / shape) * scatter
     grade = _GRADES[np.searchsorted(_GRADE_EDGES, cc, side="right")]
     return quoted, e, q, grade
 
@@ -456,7 +578,8 @@ def population_counts(n_rows: int, n_galaxies: int | None = None, params: dict |
 
 
 def generate_population(name: str, n: int, seed: int, params: dict | None = None):
-    """True (l, b, fluxes (4, n), extent) of one population, from its own random stream.
+    """True (l, b, fluxes (4, n), extent, 100 um grade quantile or None) of one
+    population, from its own random stream.
 
     The stream is child ``POPULATIONS.index(name)`` of ``SeedSequence(seed)``: a
     population does not change when another one's size or parameters do.
@@ -466,14 +589,16 @@ def generate_population(name: str, n: int, seed: int, params: dict | None = None
     return _MAKERS[name](np.random.default_rng(child), int(n), p)
 
 
-def measure_population(name, seed, s_true, b_deg, ext, params: dict | None = None):
+def measure_population(name, seed, s_true, b_deg, ext, params: dict | None = None, grade_u=None):
     """Measure one population with its own random stream: ``(fnu, e_fnu, q, cc, in_survey)``.
 
     ``in_survey`` is the PSCz completeness draw (galaxies only; False elsewhere).
     """
     p = params or _params_cached()
     rng = np.random.default_rng([int(seed), 99, POPULATIONS.index(name)])
-    fnu, e, q, cc = _measure(rng, s_true, b_deg, ext, p["grades"], p["detection"]["limits_jy"])
+    fnu, e, q, cc = _measure(
+        rng, s_true, b_deg, ext, p["grades"], p["detection"]["limits_jy"], grade_u
+    )
     n = s_true.shape[1]
     if name == "galaxy":
         in_survey = rng.random(n) < p["pscz"]["completeness"]
@@ -532,6 +657,7 @@ def make_synthetic_sky(
     b_deg = np.concatenate([q[1] for q in parts])
     s_true = np.concatenate([q[2] for q in parts], axis=1)
     ext = np.concatenate([q[3] for q in parts])
+    grade_u = [q[4] for q in parts]
     pop = np.repeat(np.array(POPULATIONS), [counts[k] for k in POPULATIONS])
 
     ra, dec, ra_b, dec_b = _positions(l_deg, b_deg)
@@ -555,8 +681,8 @@ def make_synthetic_sky(
     # populations one at a time and must see the same sky).
     edges = np.cumsum([0] + [counts[k] for k in POPULATIONS])
     meas = [
-        measure_population(k, seed, s_true[:, a:b], b_deg[a:b], ext[a:b], p)
-        for k, a, b in zip(POPULATIONS, edges[:-1], edges[1:], strict=True)
+        measure_population(k, seed, s_true[:, a:b], b_deg[a:b], ext[a:b], p, gu)
+        for k, a, b, gu in zip(POPULATIONS, edges[:-1], edges[1:], grade_u, strict=True)
     ]
     fnu, e_fnu, q, cc = (np.concatenate([m[i] for m in meas], axis=1) for i in range(4))
     in_survey = np.concatenate([m[4] for m in meas])

@@ -245,9 +245,11 @@ def write_positions(path: Path, seed: int = 1) -> dict:
 # ------------------------------------------------------------------ parameter file
 TEMPLATE = Path(__file__).resolve().parent / "synthetic_sky_template.toml"
 INITIAL = dict(
-    fit_seed=1, fit_oversample=2, lim25=1.2, star_slope=0.968, hii_share=0.206,
-    galaxy_share=0.109, hii_s100_min=3.0, hii_slope=1.057, hii_t_mean=19.17, hii_t_dex=8.34,
-    hii_t_sigma=7.99, k60=0.1185, k100=0.005, s100=0.0133,
+    fit_seeds="[1, 2, 3]", fit_oversample=2, lim25=1.6, star_slope=0.9601, hii_share=0.0346,
+    galaxy_share=0.1089, hii_s350_min=0.63, hii_slope=0.717, hii_t_mean=22.55,
+    hii_t_dex=1.95, hii_t_sigma=4.26, hii_break=106.0, hii_slope_bright=1.121,
+    gal_break=15.85, gal_slope_bright=1.2, k60=0.1339, k100=0.0312, s100=0.0095,
+    shape100=0.702,
 )  # fmt: skip
 
 
@@ -266,8 +268,9 @@ def population_frame(name, n, params, seed):
     from catalog import synthetic as syn
     from catalog.selection import apply_cuts
 
-    lon, lat, s_true, ext = syn.generate_population(name, n, seed, params)
-    fnu, e, q, cc, in_survey = syn.measure_population(name, seed, s_true, lat, ext, params)
+    lon, lat, s_true, ext, grade_u = syn.generate_population(name, n, seed, params)
+    fnu, e, q, cc, in_survey = syn.measure_population(name, seed, s_true, lat, ext, params,
+                                                      grade_u)  # fmt: skip
     cols = {"glon_deg": lon, "glat_deg": lat, "synth_pop": np.full(n, name)}
     for i, b in enumerate(syn.BANDS_UM):
         cols[f"fnu_{b}"] = fnu[i]
@@ -286,13 +289,13 @@ def population_frame(name, n, params, seed):
 
 
 class Model:
-    """Per-population statistics at the full PSC size, oversampled for smooth fits."""
+    """Per-population statistics at the full PSC size: the mean over the fit's seeds of
+    skies ``oversample`` times the PSC (the model's expectation, not one draw)."""
 
-    def __init__(self, params, seed, oversample):
+    def __init__(self, params, seeds, oversample):
         self.p = params
-        self.seed = seed
+        self.seeds = tuple(seeds) if np.iterable(seeds) else (int(seeds),)
         self.over = oversample
-        self.cache = {}
 
     def n_gen(self, name):
         from catalog.synthetic import population_counts
@@ -300,16 +303,20 @@ class Model:
         # oversample 1: exactly the populations of the sky of this seed
         return population_counts(int(round(N_FULL * self.over)), None, self.p)[name]
 
-    def stats(self, name):
+    def stats(self, name, seed):
         from catalog.sky_calibration import sky_statistics
 
         n = self.n_gen(name)
-        st = sky_statistics(population_frame(name, n, self.p, self.seed))
+        st = sky_statistics(population_frame(name, n, self.p, seed))
         return st, n
 
     def per_row(self, name):
-        """Statistics per generated row (fractions), as a flat vector dict."""
-        st, n = self.stats(name)
+        """Statistics per generated row (fractions), averaged over the seeds."""
+        rows = [self._per_row(name, s) for s in self.seeds]
+        return {k: sum(r[k] for r in rows) / len(rows) for k in rows[0]}
+
+    def _per_row(self, name, seed):
+        st, n = self.stats(name, seed)
         out = {
             "selected_total": st["selected_total"] / n,
             "selected_pscz": st["selected_pscz"] / n,
@@ -326,14 +333,16 @@ class Model:
         return out
 
 
-def absb_generator_cdf(params, name, seed, n=200_000):
+def absb_generator_cdf(params, name, seeds, n=200_000):
     """The generator's |b| CDF that makes the selected sources of ``name`` follow the
     target: the target's probability per |b| bin divided by the selection efficiency in
     that bin (floored at 5 % of its maximum), renormalised."""
+    import pandas as pd
+
     from catalog.synthetic import galactic_position_targets
 
     t = galactic_position_targets()[name]
-    df = population_frame(name, n, params, seed)
+    df = pd.concat([population_frame(name, n, params, s) for s in seeds], ignore_index=True)
     absb = np.abs(df["glat_deg"].to_numpy())
     sel = df["selected"].to_numpy() & (df["class"].to_numpy() == "galactic")
     edges = t["absb_deg"]
@@ -386,14 +395,14 @@ class Fitter:
 
     POPS = ("star", "evolved", "compact_hii", "galaxy", "cirrus")
 
-    def __init__(self, seed, oversample, log=print):
+    def __init__(self, seeds, oversample, log=print):
         from catalog.published import load_published
 
-        self.seed, self.over, self.log = seed, oversample, log
+        self.seed, self.over, self.log = tuple(seeds), oversample, log
         self.pub = load_published()
         self.cat = self.pub["catalogue"]
         self.ctrl = self.cat["stellar_control"]
-        self.vals = dict(INITIAL, fit_seed=seed, fit_oversample=oversample)
+        self.vals = dict(INITIAL, fit_seeds=str(list(self.seed)), fit_oversample=oversample)
         self.gal_counts = np.concatenate(
             [np.asarray(self.pub["counts"]["galactic"][c], float) for c in CHANNELS]
         )
@@ -415,7 +424,7 @@ class Fitter:
 
     def ctrl_loss(self, x):
         """Control-sample 100 um grade fractions against the published ones."""
-        mm = self.model(k100=abs(x[0]), s100=abs(x[1]))
+        mm = self.model(k100=abs(x[0]), s100=abs(x[1]), shape100=min(1.5, max(0.3, x[2])))
         pr = {k: mm.per_row(k) for k in ("star", "evolved")}
         tot = _combine(pr, {k: self.rows[k] for k in pr})
         g100, n_pub = self.ctrl["grade100"], self.ctrl["n_stars"]
@@ -427,17 +436,21 @@ class Fitter:
     def fit_control_grades(self):
         from scipy.optimize import minimize
 
-        grid = [(k, sc) for k in (0.0, 0.02, 0.04, 0.06, 0.08)
-                for sc in (0.004, 0.006, 0.008, 0.010, 0.012, 0.015)]  # fmt: skip
+        grid = [(k, sc, sh) for k in (0.0, 0.03, 0.06)
+                for sc in (0.006, 0.010, 0.014, 0.018) for sh in (0.6, 0.8, 1.0)]  # fmt: skip
+        v = self.vals
+        grid.append((v["k100"], v["s100"], v["shape100"]))  # the current values, too
         losses = [self.ctrl_loss(g) for g in grid]
-        x0 = grid[int(np.argmin(losses))]
-        simplex = [x0, (x0[0] + 0.01, x0[1]), (x0[0], x0[1] + 0.002)]
+        x0 = np.array(grid[int(np.argmin(losses))])
+        simplex = [x0, x0 + (0.01, 0, 0), x0 + (0, 0.002, 0), x0 + (0, 0, 0.1)]
         res = minimize(self.ctrl_loss, x0, method="Nelder-Mead",
-                       options={"xatol": 1e-4, "fatol": 1e-3, "maxiter": 40,
+                       options={"xatol": 1e-4, "fatol": 1e-3, "maxiter": 80,
                                 "initial_simplex": simplex})  # fmt: skip
         self.vals["k100"], self.vals["s100"] = abs(res.x[0]), abs(res.x[1])
+        self.vals["shape100"] = min(1.5, max(0.3, res.x[2]))
         self.log(f"  100 um grades k_snr={self.vals['k100']:.4f} "
-                 f"scatter={self.vals['s100']:.4f} (loss {res.fun:.3g})")  # fmt: skip
+                 f"scatter={self.vals['s100']:.4f} shape={self.vals['shape100']:.3f} "
+                 f"(loss {res.fun:.3g})")  # fmt: skip
 
     def n_ctrl(self, slope, bg):
         pr = self.model(star_slope=slope).per_row("star")
@@ -477,8 +490,13 @@ class Fitter:
         write_generator_cdfs(cdfs)
         syn.galactic_position_targets.cache_clear()
 
+    def _hii_vals(self, x):
+        return dict(hii_slope=x[0], hii_t_mean=x[1], hii_t_sigma=abs(x[2]), hii_t_dex=x[3],
+                    hii_break=10 ** x[4], hii_slope_bright=x[5],
+                    hii_s350_min=10 ** x[6])  # fmt: skip
+
     def hii_design(self, x):
-        mm = self.model(hii_slope=x[0], hii_t_mean=x[1], hii_t_sigma=abs(x[2]), hii_t_dex=x[3])
+        mm = self.model(**self._hii_vals(x))
         pr = mm.per_row("compact_hii")
         return np.concatenate([pr[f"galactic_{c}"] for c in CHANNELS]), pr["selected_total"]
 
@@ -508,36 +526,53 @@ class Fitter:
         self.bg_sel = sum((per[k]["selected_total"] - per[k]["selected_pscz"]) * self.rows[k]
                           for k in others)  # fmt: skip
         v = self.vals
-        x0 = np.array([v["hii_slope"], v["hii_t_mean"], v["hii_t_sigma"], v["hii_t_dex"]])
-        steps = np.array([0.15, 3.0, 2.0, 2.0])
-        simplex = [x0] + [x0 + np.eye(4)[i] * steps[i] for i in range(4)]
+        x0 = np.array([v["hii_slope"], v["hii_t_mean"], v["hii_t_sigma"], v["hii_t_dex"],
+                       np.log10(v["hii_break"]), v["hii_slope_bright"],
+                       np.log10(v["hii_s350_min"])])  # fmt: skip
+        steps = np.array([0.1, 2.0, 1.5, 2.0, 0.3, 0.2, 0.2])
+        simplex = [x0] + [x0 + np.eye(x0.size)[i] * steps[i] for i in range(x0.size)]
         res = minimize(self.hii_loss, x0, method="Nelder-Mead",
-                       options={"xatol": 1e-3, "fatol": 1e-2, "maxiter": 200,
+                       options={"xatol": 1e-3, "fatol": 1e-2, "maxiter": self.hii_iter,
                                 "initial_simplex": simplex})  # fmt: skip
-        v["hii_slope"], v["hii_t_mean"] = float(res.x[0]), float(res.x[1])
-        v["hii_t_sigma"], v["hii_t_dex"] = abs(float(res.x[2])), float(res.x[3])
+        v.update({k: float(val) for k, val in self._hii_vals(res.x).items()})
         cells, seltot = self.hii_design(res.x)
         n_hii, loss = self.best_rows(cells, seltot)
         v["hii_share"] = n_hii / N_FULL
         self.set_rows()
-        self.log(f"  compact: slope {v['hii_slope']:.3f} T {v['hii_t_mean']:.2f} K "
+        self.log(f"  compact: S350 from {v['hii_s350_min']:.2f} Jy slope {v['hii_slope']:.3f}, "
+                 f"above {v['hii_break']:.0f} Jy "
+                 f"{v['hii_slope_bright']:.3f}; T {v['hii_t_mean']:.2f} K "
                  f"{v['hii_t_dex']:+.2f} K/dex, scatter {v['hii_t_sigma']:.2f} K, "
                  f"share {v['hii_share']:.4f} (chi2 {loss:.1f})")  # fmt: skip
         fitted = cells * n_hii + self.bg_cells
         self.log("  galactic cells: " + " ".join(f"{int(round(c))}" for c in fitted))
 
-    def x_loss(self, lim25):
-        pr = self.model(lim25=lim25).per_row("galaxy")
+    def x_loss(self, lim25, log_break=None, slope_bright=None):
+        v = {"lim25": lim25}
+        if log_break is not None:
+            v.update(gal_break=10**log_break, gal_slope_bright=slope_bright)
+        pr = self.model(**v).per_row("galaxy")
         cells = np.concatenate([pr[f"extragalactic_{c}"] for c in CHANNELS]) * self.rows["galaxy"]
         return float(np.sum(((cells - self.x_counts) / _tolerance_sigma(self.x_counts)) ** 2))
 
-    def fit_lim25(self):
-        """25 um detection limit: the extragalactic count table (two-component vs
-        warm-only predictions hinge on whether S25 is detected)."""
-        grid = np.arange(0.40, 1.21, 0.05)
-        losses = [self.x_loss(x) for x in grid]
-        self.vals["lim25"] = float(grid[int(np.argmin(losses))])
-        self.log(f"  25 um limit {self.vals['lim25']:.2f} Jy (loss {min(losses):.1f})")
+    def fit_galaxy_counts(self):
+        """The extragalactic count table: the 25 um detection limit (two-component vs
+        warm-only predictions hinge on whether S25 is detected) and the bright end of the
+        60 um counts (break and slope above it)."""
+        v = self.vals
+        best = None
+        for lim25 in np.arange(1.00, 2.01, 0.10):
+            for lb in np.arange(0.8, 1.81, 0.2):
+                for a2 in (0.8, 0.9, 1.0, 1.1, 1.2, 1.5):
+                    loss = self.x_loss(lim25, lb, a2)
+                    if best is None or loss < best[0]:
+                        best = (loss, float(lim25), float(lb), a2)
+        loss, v["lim25"], lb, v["gal_slope_bright"] = best
+        v["gal_break"] = 10**lb
+        self.log(
+            f"  25 um limit {v['lim25']:.2f} Jy; galaxy S60 slope above "
+            f"{v['gal_break']:.1f} Jy {v['gal_slope_bright']:.2f} (loss {loss:.1f})"
+        )
 
     def run(self, rounds):
         for rnd in range(rounds):
@@ -548,13 +583,15 @@ class Fitter:
             self.fit_galaxy_grades()
             self.fit_positions()
             self.fit_compact()
-            self.fit_lim25()
+            self.fit_galaxy_counts()
         return self.vals
 
 
-def fit(seed: int = 1, oversample: float = 2.0, rounds: int = 2, log=print) -> dict:
+def fit(seeds=(1, 2, 3), oversample: float = 2.0, rounds: int = 2, log=print, hii_iter=300):
     """Fit the free parameters (see the module docstring); returns the template values."""
-    return Fitter(seed, oversample, log).run(rounds)
+    f = Fitter(seeds, oversample, log)
+    f.hii_iter = hii_iter
+    return f.run(rounds)
 
 
 def main(argv=None) -> int:
@@ -566,14 +603,20 @@ def main(argv=None) -> int:
         help="folder holding dustpedia_chrisfit/ and mcirsed_iras_hatlas/",
     )
     ap.add_argument("--fit-only", action="store_true", help="keep the tables, refit")
-    ap.add_argument("--seed", type=int, default=1, help="seed of the fit's own sky")
+    ap.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=[1, 2],
+        help="seeds of the fit's own skies (the fit uses their mean)",
+    )
     ap.add_argument(
         "--oversample",
         type=float,
         default=2.0,
         help="the fit's sky is this many times the PSC (expectations, not one draw)",
     )
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=1)
     args = ap.parse_args(argv)  # fmt: skip
     if not args.fit_only:
         rows = galaxy_colours(args.data)
@@ -585,7 +628,7 @@ def main(argv=None) -> int:
         write_params(INITIAL)
     import catalog.synthetic as syn
 
-    vals = fit(seed=args.seed, oversample=args.oversample, rounds=args.rounds)
+    vals = fit(seeds=args.seeds, oversample=args.oversample, rounds=args.rounds)
     write_params(vals)
     syn._params_cached.cache_clear()
     print(f"wrote {DATA / 'synthetic_sky.toml'}")

@@ -142,17 +142,24 @@ def test_seed_to_seed_spread_is_poisson():
             "control": st["control"]["count"],
             "gal857_10": st["counts"]["galactic"]["857"][0],
             "gal857_100": st["counts"]["galactic"]["857"][2],
+            "gal545_100": st["counts"]["galactic"]["545"][2],
+            "gal353_50": st["counts"]["galactic"]["353"][1],
             "x857_10": st["counts"]["extragalactic"]["857"][0],
+            "control_B": st["control"]["grade_100"]["B"],
         }
 
     rows = [values(s) for s in stats]
+    differ = 0
     for key in rows[0]:
         v = np.array([r[key] for r in rows], dtype=float)
         mean = v.mean()
         assert mean > 0, key
         # each seed within 3.5 Poisson sigma of the mean of the three
         assert np.all(np.abs(v - mean) <= 3.5 * math.sqrt(mean)), (key, v)
-        assert len(set(v)) > 1 or mean < 5  # the seeds do differ
+        differ += len(set(v)) > 1
+    # the seeds do differ (the variance reduction keeps counts near their expectation,
+    # so a small cell may coincide; the large ones cannot all)
+    assert differ >= 4
     # and the means agree with the scaled targets (the calibration is not one seed's)
     ok, info = _close(np.mean([r["selected_pscz"] for r in rows]), PUB["catalogue"]["selected_pscz"],
                       0.03, n)  # fmt: skip
@@ -177,22 +184,21 @@ def test_summary_rows_scale_with_the_sky(reduced):
 
 @pytest.mark.slow
 def test_full_sky_default_seed():
-    """The default seed at full size (a ~10 s build). The totals, the control-sample size
-    and its large grades meet their rules (3 %, 5 %); every target is within its rule or
-    within 3 Poisson sigma of the published value: a count cell with N ~ 20-60 has a
-    Poisson noise of 13-22 %, more than the 15 % rule (docs/catalogue.md lists the cells
-    the default seed misses)."""
+    """The default seed at full size (a few-second build). The totals, the control sample
+    (per grade) and every galactic count cell meet their own rule (3 %; 5 % per grade,
+    2 Poisson sigma below 20; 15 % for N >= 20, 2 Poisson sigma below); so do the
+    positions (KS at 1 %). A cell with N ~ 20-60 has a Poisson noise of 13-22 %: the
+    generator's variance reduction (evenly spread quantiles) is what lets one seed meet
+    the 15 % rule. The extragalactic cells meet their rule or, where the model's own
+    expectation falls short of the published value (docs/catalogue.md), lie within 2
+    Poisson sigma of it."""
     res = _build(None)
     rows = calibration_summary(res.flagged)
-    by = {r["target"]: r for r in rows}
-    for t in ("PSC rows", "PSCz galaxies", "selected total", "selected PSCz galaxies",
-              "control stars", "control 100 um grade A"):  # fmt: skip
-        assert by[t]["ok"], by[t]
     for r in rows:
-        if r["published"] is None:  # KS rows
+        if not r["target"].startswith("N extragalactic"):
             assert r["ok"], r
         else:
-            poisson = 3.0 * math.sqrt(max(r["expected"], 1.0))
+            poisson = 2.0 * math.sqrt(max(r["expected"], 1.0))
             assert r["ok"] or abs(r["difference"]) <= poisson, r
     prov = res.provenance["synthetic_calibration"]
     assert prov["n_targets"] == len(rows) and prov["sed_model"] == SED_MODEL

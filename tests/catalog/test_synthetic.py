@@ -246,3 +246,48 @@ def test_galaxy_colours_admit_the_two_component_model(sky):
     assert np.mean(pred["sed_flag"] == FLAG_NO_SOLUTION) < 0.05
     # ...but the scatter of T_c around 20.9 K leaves a few without one (exercises the flag)
     assert (pred["sed_flag"] == FLAG_NO_SOLUTION).sum() > 0
+
+
+def test_halton_quantiles_are_uniform_and_evenly_spread():
+    """The variance-reduced quantiles: each coordinate uniform on [0, 1), spread far more
+    evenly than independent draws (KS D well below the iid 1 % critical value, a
+    low-discrepancy set's D ~ log(n)/n), also in pairs of coordinates, and seeded."""
+    from catalog.synthetic import _halton
+
+    n = 20_000
+    u = _halton(np.random.default_rng(5), n, 4)
+    assert u.shape == (4, n) and (u > 0).all() and (u < 1).all()
+    iid_crit = 1.628 / np.sqrt(n)
+    grid = np.linspace(0, 1, 201)
+    for x in u:
+        ecdf = np.searchsorted(np.sort(x), grid) / n
+        assert np.max(np.abs(ecdf - grid)) < 0.1 * iid_crit
+    # any box [0, a) x [0, b) holds n a b points to within a few per mille of n
+    for i, j in ((0, 1), (1, 2), (0, 3), (2, 3)):
+        for a in (0.1, 0.37, 0.5, 0.9):
+            for b in (0.05, 0.33, 0.71):
+                frac = np.mean((u[i] < a) & (u[j] < b))
+                assert abs(frac - a * b) < 0.003, (i, j, a, b, frac)
+    # seeded: same seed same set, another seed another set
+    assert np.array_equal(u, _halton(np.random.default_rng(5), n, 4))
+    assert not np.allclose(u, _halton(np.random.default_rng(6), n, 4))
+
+
+def test_broken_power_law_quantiles():
+    """N(>S) ~ S^-a1 from s_min, S^-a2 above the break, continuous: the fraction of
+    quantiles above S equals the analytic survival function."""
+    from catalog.synthetic import _broken_power_law
+
+    u = (np.arange(200_000) + 0.5) / 200_000
+    s = _broken_power_law(u, 2.0, 0.7, 50.0, 1.4)
+    assert s.min() >= 2.0 and np.all(np.diff(s) > 0)
+
+    def survival(x):
+        y_b = (50.0 / 2.0) ** -0.7
+        return np.where(x < 50.0, (x / 2.0) ** -0.7, y_b * (x / 50.0) ** -1.4)
+
+    for x in (3.0, 10.0, 49.0, 51.0, 200.0, 2000.0):
+        assert np.mean(s >= x) == pytest.approx(float(survival(x)), abs=2e-5)
+    # without a break: a single power law
+    s1 = _broken_power_law(u, 2.0, 1.5)
+    assert np.mean(s1 >= 20.0) == pytest.approx(10**-1.5, abs=2e-5)
