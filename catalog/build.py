@@ -168,14 +168,18 @@ def _match_pscz(psc_df, pscz_df):
     return match_pscz(psc_df, pscz_df)
 
 
-def _predict_fluxes(df, n_mc, seed, band, sed="paper"):
+#: The galaxy SED models ``build_catalog(sed=...)`` accepts.
+SED_MODELS: tuple[str, ...] = ("paper", "calibrated")
+#: The default galaxy SED model: the data-calibrated one, which predicts the measured
+#: Planck fluxes of held-out galaxies better than the 2003 model in every band and
+#: subset (docs/sed.md, section 6). Galactic sources keep the beta = 2.3 greybody.
+DEFAULT_SED = "calibrated"
+
+
+def _predict_fluxes(df, n_mc, seed, band, sed=DEFAULT_SED):
     from catalog.flux import predict_fluxes
 
     return predict_fluxes(df, n_mc=n_mc, seed=seed, band=band, sed_model=sed)
-
-
-#: The galaxy SED models ``build_catalog(sed=...)`` accepts; the first is the default.
-SED_MODELS: tuple[str, ...] = ("paper", "calibrated")
 
 
 def sed_provenance(sed: str) -> dict:
@@ -235,7 +239,7 @@ def build_catalog(
     band: bool = False,
     progress: ProgressFn | None = None,
     n_rows: int | None = None,
-    sed: str = "paper",
+    sed: str = DEFAULT_SED,
 ) -> BuildResult:
     """Build the calibrator catalogue end to end and write its files.
 
@@ -262,6 +266,10 @@ def build_catalog(
         sky is synthetic (``sky="synthetic"`` or the offline fallback of ``"auto"``);
         default the full 245,889. Recorded as ``provenance["synthetic_n_rows"]``. Ignored
         for IRAS and local inputs (recorded as None). For tests and quick looks.
+    sed : {"calibrated", "paper"}
+        Galaxy SED model (:data:`DEFAULT_SED`, the data-calibrated one, by default;
+        ``"paper"`` is the 2003 two-component model). Galactic sources always use the
+        beta = 2.3 greybody. Recorded as ``provenance["sed"]``.
 
     Returns
     -------
@@ -347,9 +355,7 @@ def build_catalog(
     from catalog.resources import check_flux_mc
 
     check_flux_mc(sel_idx.size, int(n_mc))
-    # the 2003 model keeps the four-argument call the tests' fakes implement
-    sed_kw = {} if sed == "paper" else {"sed": sed}
-    pred = _predict_fluxes(df.iloc[sel_idx], int(n_mc), int(seed), bool(band), **sed_kw)
+    pred = _predict_fluxes(df.iloc[sel_idx], int(n_mc), int(seed), bool(band), sed=sed)
     if len(pred) != sel_idx.size:
         raise RuntimeError("predict_fluxes returned a frame of the wrong length")
     pred = pred.reset_index(drop=True)

@@ -403,16 +403,32 @@ def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fi
     return d_rows + h_rows, d_plots, h_plots, info
 
 
-#: Thresholds of the decision rule of docs/sed.md (median range per set).
-DECISION_MEDIAN = {"dustpedia": (0.9, 1.1), "hatlas": (0.8, 1.25)}
+#: The accuracy targets on held-out galaxies (median predicted / measured, per set).
+TARGET_MEDIAN = {"dustpedia": (0.9, 1.1), "hatlas": (0.8, 1.25)}
 
 
 def decide(rows) -> dict:
-    """Does the calibrated model win on held-out galaxies in every band and subset?
+    """Does the calibrated model beat the 2003 model on held-out galaxies everywhere?
 
-    For each (set, band) and each 25 um subset (detected / upper limit): the calibrated
-    median predicted/measured must lie in ``DECISION_MEDIAN[set]`` and its p16-p84 range
-    be narrower than the 2003 model's. Returns the checks and the verdict.
+    For each (set, band) and each 25 um subset (detected / upper limit), two questions:
+
+    - **beats the 2003 model**: its median predicted/measured is closer to 1 (in log,
+      ``|ln median|`` smaller) *and* its p16-p84 spread (``p84 / p16``) is narrower;
+    - **meets the targets**: its median lies in ``TARGET_MEDIAN[set]`` and its spread is
+      narrower.
+
+    ``calibrated_wins`` (every cell beats the 2003 model) is the rule for the default
+    galaxy model; ``meets_targets`` (every cell meets the targets) says whether the
+    model is as accurate as asked of it. Returns both verdicts and the checks.
+
+    Examples
+    --------
+    >>> row = lambda m, med, a, b: {"set": "hatlas", "band": "857", "model": m,
+    ...     **{f"{k}_{s}": v for s in ("s25_detected", "s25_upper_limit")
+    ...        for k, v in (("median_ratio", med), ("p16", a), ("p84", b), ("n", 9))}}
+    >>> d = decide([row("paper", 2.0, 1.0, 3.0), row("calibrated", 1.3, 1.0, 2.0)])
+    >>> d["calibrated_wins"], d["meets_targets"]
+    (True, False)
     """
     by = {(r["set"], r["band"], r["model"]): r for r in rows}
     checks = []
@@ -420,21 +436,28 @@ def decide(rows) -> dict:
         if model != "calibrated" or (set_name, band, "paper") not in by:
             continue
         p = by[(set_name, band, "paper")]
-        lo, hi = DECISION_MEDIAN[set_name]
+        lo, hi = TARGET_MEDIAN[set_name]
         for sub in ("s25_detected", "s25_upper_limit"):
             med = c[f"median_ratio_{sub}"]
+            med_p = p[f"median_ratio_{sub}"]
             width_c = _width(c, sub)
             width_p = _width(p, sub)
             ok_med = med is not None and lo <= med <= hi
+            closer = (
+                med is not None and med > 0 and med_p is not None and med_p > 0
+                and abs(np.log(med)) < abs(np.log(med_p))
+            )  # fmt: skip
             ok_w = width_c is not None and width_p is not None and width_c < width_p
             checks.append({
                 "set": set_name, "band": band, "subset": sub, "n": c[f"n_{sub}"],
-                "median_calibrated": med, "median_paper": p[f"median_ratio_{sub}"],
+                "median_calibrated": med, "median_paper": med_p,
                 "median_range": [lo, hi], "width_calibrated": width_c, "width_paper": width_p,
-                "median_ok": bool(ok_med), "narrower": bool(ok_w),
+                "median_closer": bool(closer), "median_ok": bool(ok_med),
+                "narrower": bool(ok_w),
             })  # fmt: skip
-    wins = bool(checks) and all(ch["median_ok"] and ch["narrower"] for ch in checks)
-    return {"calibrated_wins": wins, "checks": checks}
+    wins = bool(checks) and all(ch["median_closer"] and ch["narrower"] for ch in checks)
+    meets = bool(checks) and all(ch["median_ok"] and ch["narrower"] for ch in checks)
+    return {"calibrated_wins": wins, "meets_targets": meets, "checks": checks}
 
 
 def _width(row, sub):

@@ -58,6 +58,11 @@ def _catalog_matches(path: Path, sky: str, n_rows: int | None = None) -> tuple[b
     built_rows = prov.get("synthetic_n_rows")
     if have == "synthetic" and built_rows != n_rows:
         return False, f"{path} was built from {_size(built_rows)}, {_size(n_rows)} asked"
+    from catalog.build import DEFAULT_SED
+
+    model = (prov.get("sed") or {}).get("galaxies", {}).get("model", "paper")
+    if model != DEFAULT_SED:
+        return False, f"{path} has {model}-model galaxy fluxes; the default is {DEFAULT_SED}"
     try:
         import pyarrow.parquet as pq
 

@@ -34,10 +34,11 @@ def build_cmd(
         False, "--band/--no-band", help="Also compute colour-corrected band fluxes."
     ),
     sed: str = typer.Option(
-        "paper",
+        "calibrated",
         "--sed",
-        help="Galaxy SED model: 'paper' (the 2003 two-component model) or 'calibrated' "
-        "(fitted to measured Planck fluxes; see 'pointcal catalog validate --sed calibrated').",
+        help="Galaxy SED model: 'calibrated' (fitted to measured Planck fluxes; see "
+        "'pointcal catalog validate --sed calibrated') or 'paper' (the 2003 two-component "
+        "model, as in the original study).",
     ),
     json_out: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout only."

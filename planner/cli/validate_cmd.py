@@ -123,17 +123,30 @@ def _print_table(report: dict) -> None:
         )
     dec = report.get("decision")
     if dec is not None:
-        verdict = "wins" if dec["calibrated_wins"] else "does not win"
-        failed = [
+        checks = dec["checks"]
+        lost = [
             f"{c['set']} {c['band']} {c['subset']}"
-            + ("" if c["median_ok"] else " (median)")
+            + ("" if c["median_closer"] else " (median)")
             + ("" if c["narrower"] else " (spread)")
-            for c in dec["checks"]
-            if not (c["median_ok"] and c["narrower"])
+            for c in checks
+            if not (c["median_closer"] and c["narrower"])
         ]
         out_console.print(
-            f"calibrated model {verdict} on held-out galaxies (every band and 25 um subset)"
-            + (f"; fails: {', '.join(failed)}" if failed else ""),
+            "calibrated model "
+            + ("beats" if dec["calibrated_wins"] else "does not beat")
+            + " the 2003 model on held-out galaxies (every band and 25 um subset)"
+            + (f"; loses: {', '.join(lost)}" if lost else ""),
+            highlight=False,
+        )
+        missed = [
+            f"{c['set']} {c['band']} {c['subset']} (median {c['median_calibrated']:.2f}, "
+            f"target {c['median_range'][0]:g}-{c['median_range'][1]:g})"
+            for c in checks
+            if not c["median_ok"] and c["median_calibrated"] is not None
+        ]
+        out_console.print(
+            "accuracy targets: "
+            + ("all met" if dec["meets_targets"] else f"missed in {', '.join(missed) or 'spread'}"),
             highlight=False,
         )
     for k, note in report.get("file_sources", {}).items():

@@ -34,9 +34,10 @@ def fakes(monkeypatch, small_sky):
         ids = dict(zip(pscz_df["iras_name"], pscz_df["pscz_id"], strict=True))
         return np.array([ids.get(n, "") for n in psc_df["name"]], dtype=object)
 
-    def fake_predict(df, n_mc, seed, band):
+    def fake_predict(df, n_mc, seed, band, sed):
         seen["rows"] = df.copy()
         seen["args"] = (n_mc, seed, band)
+        seen["sed"] = sed
         out = pd.DataFrame(index=df.index)
         out["sed_model"] = np.where(df["class"] == "galactic", "greybody", "two_component")
         out["sed_flag"] = "ok"
@@ -94,6 +95,10 @@ def test_wiring_with_fakes(fakes, small_sky, tmp_path):
     assert s["cuts"][-1]["kept_cumulative"] == s["selected"]
     assert s["rows_read"] == len(psc) and s["sky"] == "synthetic" and s["synthetic"]
     assert s["sed"]["s25_upper_limit_treated"] == 3
+    # the default galaxy model is the calibrated one, and the provenance says so
+    assert fakes["sed"] == "calibrated"
+    assert res.provenance["sed"]["galaxies"]["model"] == "calibrated"
+    assert res.provenance["sed"]["galactic"]["beta"] == 2.3
     # schema order: the stable head, then SNRs, then extras
     head = [c for c in SCHEMA_HEAD if c in fl.columns]
     assert list(fl.columns[: len(head)]) == head

@@ -249,3 +249,13 @@ def test_bad_psc_rows_and_truncated_files_through_the_cli(capsys, tmp_path, case
     rc, out, err = run(capsys, "build", "--psc", path, "--pscz", pscz_path, "--out", out_dir)
     _assert_one_line_error(rc, out, err, *needles)
     assert not out_dir.exists()
+
+
+def test_cli_sed_default_is_the_library_default():
+    import inspect
+
+    from catalog.build import DEFAULT_SED, build_catalog
+    from planner.cli.catalog_cmd import build_cmd
+
+    cli_default = inspect.signature(build_cmd).parameters["sed"].default.default
+    assert cli_default == DEFAULT_SED == inspect.signature(build_catalog).parameters["sed"].default

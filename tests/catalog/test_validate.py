@@ -420,6 +420,7 @@ def test_calibrated_rows_are_held_out_and_side_by_side(tmp_path, monkeypatch):
         assert "cross-validation" in r["evaluation"] if s == "dustpedia" else (
             "independent" in r["evaluation"])  # fmt: skip
     assert rep["decision"]["calibrated_wins"] is True
+    assert rep["decision"]["meets_targets"] is True
     assert len(rep["decision"]["checks"]) == 8
     assert sorted(p.split("/")[-1] for p in rep["plots"]) == [
         "validation_dustpedia.png", "validation_dustpedia_calibrated.png",
@@ -494,3 +495,40 @@ def test_shipped_checksums_match_the_local_copies(shared_data):
         data = shared_data.joinpath(*spec.mirror).read_bytes()
         assert len(data) == spec.n_bytes
         assert hashlib.sha256(data).hexdigest() == spec.sha256
+
+
+def _decision_row(model, set_name, band, det, lim):
+    """A validation row: (median, p16, p84) for the detected and the upper-limit subsets."""
+    row = {"set": set_name, "band": band, "model": model}
+    for sub, (med, p16, p84) in (("s25_detected", det), ("s25_upper_limit", lim)):
+        row.update({f"median_ratio_{sub}": med, f"p16_{sub}": p16, f"p84_{sub}": p84,
+                    f"n_{sub}": 10})  # fmt: skip
+    return row
+
+
+def test_decide_beating_the_2003_model_is_not_meeting_the_targets():
+    from catalog import validate
+
+    paper = _decision_row("paper", "dustpedia", "353", (0.5, 0.25, 0.9), (0.11, 0.08, 0.22))
+    # closer to 1 and narrower in both subsets, but 0.72 is outside 0.9-1.1
+    cal = _decision_row("calibrated", "dustpedia", "353", (0.93, 0.6, 1.3), (0.72, 0.5, 1.3))
+    d = validate.decide([paper, cal])
+    assert d["calibrated_wins"] is True and d["meets_targets"] is False
+    lim = next(c for c in d["checks"] if c["subset"] == "s25_upper_limit")
+    assert lim["median_closer"] and lim["narrower"] and not lim["median_ok"]
+
+
+@pytest.mark.parametrize(
+    "cal_lim",
+    [
+        (2.5, 1.0, 2.0),  # |ln 2.5| > |ln 0.5|: further from 1 than the 2003 model
+        (0.95, 0.2, 1.6),  # p84/p16 = 8 > 0.9/0.45 = 2: wider
+    ],
+)
+def test_decide_a_single_lost_cell_keeps_the_2003_default(cal_lim):
+    from catalog import validate
+
+    paper = _decision_row("paper", "hatlas", "857", (2.1, 1.5, 2.8), (0.5, 0.45, 0.9))
+    cal = _decision_row("calibrated", "hatlas", "857", (1.1, 0.9, 1.5), cal_lim)
+    d = validate.decide([paper, cal])
+    assert d["calibrated_wins"] is False and d["meets_targets"] is False

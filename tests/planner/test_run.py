@@ -139,6 +139,19 @@ def test_catalogue_match_rules(first_run, tmp_path):
     pd.DataFrame({"name": ["a"]}).to_parquet(plain)
     ok, why = run._catalog_matches(plain, "auto")
     assert ok is False and "provenance" in why
+    # a catalogue whose galaxies were predicted with the 2003 model is rebuilt
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(cat)
+    meta = dict(table.schema.metadata)
+    prov = json.loads(meta[b"pointcal"])
+    assert prov["sed"]["galaxies"]["model"] == "calibrated"
+    prov["sed"]["galaxies"]["model"] = "paper"
+    meta[b"pointcal"] = json.dumps(prov).encode()
+    old = tmp_path / "paper.parquet"
+    pq.write_table(table.replace_schema_metadata(meta), old)
+    ok, why = run._catalog_matches(old, "auto", N_ROWS)
+    assert ok is False and "paper-model galaxy fluxes" in why
 
 
 def test_bad_sky(tmp_path, capsys):
