@@ -15,10 +15,10 @@ from catalog.sed_calibrated import load_params
 @pytest.fixture(scope="module")
 def both():
     kw = {"sky": "synthetic", "out_dir": None, "n_mc": 5, "n_rows": 3000, "seed": 7}
-    return build.build_catalog(**kw), build.build_catalog(**kw, sed="calibrated")
+    return build.build_catalog(**kw, sed="paper"), build.build_catalog(**kw)
 
 
-def test_default_is_the_2003_model_and_provenance_says_so(both):
+def test_paper_model_on_request_and_provenance_says_so(both):
     paper, _ = both
     g = paper.provenance["sed"]["galaxies"]
     assert g["model"] == "paper" and "20.9 K" in g["description"]
@@ -28,8 +28,10 @@ def test_default_is_the_2003_model_and_provenance_says_so(both):
     json.dumps(paper.provenance)
 
 
-def test_calibrated_build_uses_the_calibrated_model_for_galaxies_only(both):
+def test_default_build_uses_the_calibrated_model_for_galaxies_only(both):
+    # the fixture's second build gives no sed=: the default is the calibrated model
     paper, cal = both
+    assert cal.summary["sed_model"] == build.DEFAULT_SED == "calibrated"
     g = cal.provenance["sed"]["galaxies"]
     assert g["model"] == "calibrated" and g["params"] == load_params().as_dict()
     assert len(g["source_sha256"]) == 64
