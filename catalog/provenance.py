@@ -60,3 +60,25 @@ def version_info() -> dict[str, str | None]:
     ['git_commit', 'pointcal_version']
     """
     return {"pointcal_version": pointcal_version(), "git_commit": git_commit()}
+
+
+def galaxy_sed_model(attrs) -> str | None:
+    """The galaxy SED model a catalogue was built with, from its ``attrs`` (or provenance).
+
+    ``"calibrated"`` or ``"paper"`` for a catalogue pointcal built (its
+    ``provenance["sed"]["galaxies"]["model"]``); None when the table does not say (a
+    user's own file).
+
+    Examples
+    --------
+    >>> galaxy_sed_model({"provenance": {"sed": {"galaxies": {"model": "paper"}}}})
+    'paper'
+    >>> galaxy_sed_model({}) is None
+    True
+    """
+    prov = attrs.get("provenance", attrs) if hasattr(attrs, "get") else {}
+    sed = prov.get("sed") if hasattr(prov, "get") else None
+    if isinstance(sed, dict):
+        model = (sed.get("galaxies") or {}).get("model")
+        return None if model is None else str(model)
+    return None

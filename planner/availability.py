@@ -506,7 +506,7 @@ def plan_weekly(
         xc, model, rho_deg=rho_deg, requirement_arcmin=requirement_arcmin, mission_days=mission_days
     )
     model_settings_hash = getattr(model, "settings_hash", None)
-    from catalog.provenance import version_info  # noqa: PLC0415
+    from catalog.provenance import galaxy_sed_model, version_info  # noqa: PLC0415
 
     provenance = {
         "sky": sky,
@@ -516,6 +516,7 @@ def plan_weekly(
         "flux_columns": list(_channels.flux_columns(instrument)),
         "catalog": path if path is not None else "<DataFrame>",
         "catalog_source": catalog.attrs.get("source", ""),
+        "galaxy_sed_model": galaxy_sed_model(catalog.attrs),
         "instrument": {
             "name": getattr(instrument, "name", str(instrument)),
             "hash": instrument.hash() if hasattr(instrument, "hash") else None,

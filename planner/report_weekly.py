@@ -293,7 +293,15 @@ def _complete(weekly: pd.DataFrame) -> pd.DataFrame:
 
 def _provenance_html(prov: Mapping, summary: Mapping) -> str:
     """The inputs as a readable table (nested tables for strategy and settings)."""
-    first = ("sky", "label", "channel", "flux_columns", "catalog", "catalog_source")
+    first = (
+        "sky",
+        "label",
+        "channel",
+        "flux_columns",
+        "catalog",
+        "catalog_source",
+        "galaxy_sed_model",
+    )
     ordered = {k: prov[k] for k in first if k in prov}
     ordered.update({k: v for k, v in prov.items() if k not in ordered})
     if "sky" not in ordered and summary.get("sky") is not None:

@@ -45,6 +45,7 @@ import pandas as pd
 from catalog.atomic import atomic_path, atomic_write_text, ensure_writable_dir
 from catalog.errors import InputError
 from catalog.jsonutil import dumps_json
+from catalog.provenance import galaxy_sed_model
 from planner.sweep_dask import (
     CONNECT_TIMEOUT_S,
     WORKER_ENV,
@@ -553,6 +554,7 @@ def load_inputs(
         "sky": cat.attrs.get("sky", "unknown"),
         "catalog": str(catalog_path),
         "catalog_source": cat.attrs.get("source", ""),
+        "galaxy_sed_model": galaxy_sed_model(cat.attrs),
         "instrument": {"name": inst.name, "hash": inst.hash()},
         "channel": channel_label(inst),
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),

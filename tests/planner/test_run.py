@@ -51,6 +51,12 @@ def test_end_to_end_outputs(first_run):
         and prov["settings"]["n_sources_in"] == info["catalog"]["n_sources"]
     )
     assert 0 < info["catalog"]["n_sources"] < N_ROWS
+    # the plan says which galaxy SED model the catalogue's fluxes came from
+    assert prov["galaxy_sed_model"] == "calibrated"
+    assert (
+        '<th>galaxy sed model</th><td class="l">calibrated</td>'
+        in (out / "report.html").read_text()
+    )
     assert (root / "catalogs" / "calibrators.parquet").is_file()
     assert json.loads((root / "reports" / "run.json").read_text())["total"] == info["total"]
     assert "SYNTHETIC SKY" in (out / "report.html").read_text()
