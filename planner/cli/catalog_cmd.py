@@ -126,7 +126,8 @@ def _print_calibration(cal: dict) -> None:
     from planner.cli._common import out_console
 
     t = Table(
-        title=f"synthetic sky vs published statistics (SED model {cal['sed_model']!r})",
+        title="synthetic sky vs published statistics (counts with the "
+        f"{cal['sed_model']!r} SED model, as published, whatever --sed the build used)",
         title_style="bold",
     )
     for col in ("target", "target value", "sky", "difference", "tolerance", "ok"):
