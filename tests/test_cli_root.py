@@ -32,7 +32,7 @@ def test_json_output_has_no_stray_stderr_lines(capsys):
 
 
 def test_interrupt_exit_code_is_returned(monkeypatch):
-    import planner.cli as cli
+    import planner.cli.root as cli
 
     monkeypatch.setattr(cli, "app", lambda **kw: 130)
     assert cli.main(["anything"]) == 130

@@ -514,7 +514,7 @@ def test_exit_codes_and_debug(tmp_path, capsys, monkeypatch, cat_file, fake_mode
 
 
 def test_unexpected_exception_is_one_line_with_a_hint(monkeypatch, capsys):
-    import planner.cli as cli
+    import planner.cli.root as cli
 
     def broken(**kw):
         raise TypeError("'int' object is not iterable")
@@ -544,7 +544,6 @@ def test_real_ctrl_c_on_the_console_script(tmp_path):
     import signal
     import subprocess
     import sys
-    import time
 
     exe = shutil.which("pointcal", path=os.path.dirname(sys.executable))
     if exe is None:
@@ -561,12 +560,12 @@ def test_real_ctrl_c_on_the_console_script(tmp_path):
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     try:
-        # the lock appears when the run holds its output folder: the simulation is next
-        for _ in range(1200):
-            if lock.exists() or proc.poll() is not None:
-                break
-            time.sleep(0.1)
-        assert lock.exists(), proc.communicate()[1].decode()
+        # "simulating ..." is printed once the run holds its output folder (its lock):
+        # reading that line waits for it without polling
+        first = proc.stderr.readline().decode()
+        assert first.startswith("simulating") and lock.exists(), (
+            first + proc.communicate()[1].decode()
+        )
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)  # a hang guard, not a timing assertion
     finally:
@@ -580,19 +579,19 @@ def test_real_ctrl_c_on_the_console_script(tmp_path):
 
 
 def test_ctrl_c_while_the_cli_imports_exits_130(monkeypatch, capsys):
-    # The console script imports planner.entry, which imports the CLI inside its own
-    # handler: an interrupt during that import is one line and exit code 130.
+    # The console script imports planner.cli.entry, which imports the CLI root inside its
+    # own handler: an interrupt during that import is one line and exit code 130.
     import sys
     import types
 
     from catalog.errors import EXIT_INTERRUPTED
-    from planner import entry
+    from planner.cli import entry
 
     class Interrupting(types.ModuleType):
         def __getattr__(self, name):
             raise KeyboardInterrupt
 
-    monkeypatch.setitem(sys.modules, "planner.cli", Interrupting("planner.cli"))
+    monkeypatch.setitem(sys.modules, "planner.cli.root", Interrupting("planner.cli.root"))
     assert entry.main() == EXIT_INTERRUPTED == entry.EXIT_INTERRUPTED
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err
@@ -603,4 +602,4 @@ def test_console_script_is_the_light_entry():
     from pathlib import Path
 
     meta = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
-    assert meta["project"]["scripts"]["pointcal"] == "planner.entry:main"
+    assert meta["project"]["scripts"]["pointcal"] == "planner.cli.entry:main"

@@ -1,217 +1,27 @@
-"""The ``pointcal`` command: thin wrappers over library functions.
+"""The ``pointcal`` command line: thin wrappers over library functions.
 
-Each sub-module owns one command group and exposes ``register(root)``. Every failure ends
-here as one line on stderr and a documented exit code (:data:`catalog.errors.EXIT_CODES`);
-``--debug`` or ``POINTCAL_DEBUG=1`` shows the traceback as well.
+The root command, its error handling and ``main`` live in :mod:`planner.cli.root`; this
+package file stays light (it imports nothing), so that the console script
+(:mod:`planner.cli.entry`) can import the CLI inside its own Ctrl-C handler. ``main`` and
+``app`` are looked up in :mod:`planner.cli.root` on first use.
+
+Examples
+--------
+>>> from planner.cli import main  # doctest: +SKIP
+>>> main(["--version"])  # doctest: +SKIP
 """
 
 from __future__ import annotations
 
-import contextlib
-import errno
-import os
-import sys
-import traceback
-
-import typer
-
-from catalog.errors import (
-    EXIT_CODES,
-    EXIT_INPUT,
-    EXIT_INTERNAL,
-    EXIT_INTERRUPTED,
-    EXIT_OUTPUT,
-    EXIT_RESOURCE,
-    PointcalError,
-)
-from planner.cli import _help
-
-_EXIT_HELP = "\b\nExit codes:\n" + "\n".join(f"  {k:>3}  {v}" for k, v in EXIT_CODES.items())
-
-app = typer.Typer(
-    name="pointcal",
-    help="Plan the pointing calibration of a spinning sky survey from IRAS point sources.\n\n"
-    "Errors are one line on stderr; --debug (or POINTCAL_DEBUG=1) adds the traceback.\n\n"
-    + _EXIT_HELP,
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
-
-#: Set by ``--debug`` (or ``POINTCAL_DEBUG=1``): print tracebacks of failures.
-_DEBUG = {"on": False}
+_ROOT_NAMES = ("app", "main")
 
 
-def _version(value: bool) -> None:
-    if value:
-        from importlib.metadata import version
+def __getattr__(name: str):
+    if name in _ROOT_NAMES:
+        from planner.cli import root
 
-        typer.echo(f"pointcal {version('pointcal')}")
-        raise typer.Exit()
-
-
-@app.callback()
-def _root(
-    version: bool = typer.Option(
-        False, "--version", callback=_version, is_eager=True, help="Print the version."
-    ),
-    debug: bool = typer.Option(
-        False, "--debug", help="Show the Python traceback of a failure (or POINTCAL_DEBUG=1)."
-    ),
-    max_memory_gb: float = typer.Option(
-        None,
-        "--max-memory-gb",
-        help="Memory budget of a run (GB; or POINTCAL_MAX_MEMORY_GB). Runs estimated to "
-        "need more are refused before they start. Default: half the machine's memory.",
-    ),
-) -> None:
-    """Plan the pointing calibration of a spinning sky survey from IRAS point sources."""
-    if debug:
-        _DEBUG["on"] = True
-    if max_memory_gb is not None:
-        from catalog.resources import memory_budget_bytes
-
-        memory_budget_bytes(max_memory_gb)  # a bad value is a usage error here
-        os.environ["POINTCAL_MAX_MEMORY_GB"] = repr(float(max_memory_gb))
+        return getattr(root, name)
+    raise AttributeError(f"module 'planner.cli' has no attribute {name!r}")
 
 
-def _register_all() -> None:
-    from planner.cli import (
-        catalog_cmd,
-        instrument_cmd,
-        plan_cmd,
-        reproduce_cmd,
-        requirements_cmd,
-        run_cmd,
-        simulate_cmd,
-    )
-
-    for mod in (
-        catalog_cmd,
-        instrument_cmd,
-        requirements_cmd,
-        simulate_cmd,
-        plan_cmd,
-        run_cmd,
-        reproduce_cmd,
-    ):
-        mod.register(app)
-
-
-_register_all()
-_help.flags_without_placeholder()
-
-
-def _debug_on() -> bool:
-    env = os.environ.get("POINTCAL_DEBUG", "").strip().lower()
-    return _DEBUG["on"] or env not in ("", "0", "false", "no", "off")
-
-
-def _say(text: str) -> None:
-    from rich.markup import escape
-
-    from planner.cli._common import err_console
-
-    # One line: a message that spans lines (a wrapped library error) is joined.
-    line = " ".join(str(text).split())
-    err_console.print(
-        f"[bold red]error:[/] {escape(line)}", highlight=False, soft_wrap=True, emoji=False
-    )
-
-
-def _is_interrupt(exc: BaseException) -> bool:
-    """Ctrl-C, however a library wrapped it (click's Abort, a Dask CancelledError...)."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        seen.add(id(exc))
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        exc = exc.__cause__ or exc.__context__
-    return False
-
-
-def _fail(exc: BaseException) -> int:
-    """Print one line for ``exc`` (and its traceback under --debug); return the exit code."""
-    if _debug_on():
-        traceback.print_exception(exc, file=sys.stderr)
-    if isinstance(exc, PointcalError):
-        _say(str(exc))
-        return int(exc.exit_code)
-    if _is_interrupt(exc):
-        _say("interrupted (Ctrl-C); no partial output set was left")
-        return EXIT_INTERRUPTED
-    if isinstance(exc, MemoryError):
-        _say(
-            f"out of memory ({exc or 'allocation failed'}); reduce the run's size or raise "
-            "--max-memory-gb only if the machine has the memory"
-        )
-        return EXIT_RESOURCE
-    if isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS):
-        where = f" writing {exc.filename}" if exc.filename else ""
-        _say(f"cannot write output{where}: {exc.strerror}; the previous output set is untouched")
-        return EXIT_OUTPUT
-    if isinstance(exc, OSError) and exc.filename:
-        # a file the run could not open (permissions, a folder where a file was expected)
-        _say(f"{exc.filename}: {exc.strerror or exc}; expected a readable file or folder")
-        return EXIT_INPUT
-    hint = "" if _debug_on() else "; run with --debug (or POINTCAL_DEBUG=1) for the traceback"
-    _say(f"internal error: {type(exc).__name__}: {exc}{hint}")
-    return EXIT_INTERNAL
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``pointcal`` console script; returns the exit code."""
-    _DEBUG["on"] = False
-    saved_budget = os.environ.get("POINTCAL_MAX_MEMORY_GB")
-    try:
-        rc = _main(argv)
-        if argv is None and rc == EXIT_INTERRUPTED:
-            # The console script after Ctrl-C: the output sets are already rolled back and
-            # the line printed; skip the interpreter's exit handlers (a Dask cluster's
-            # would wait for its workers for many seconds) and stop now.
-            with contextlib.suppress(Exception):
-                sys.stdout.flush()
-                sys.stderr.flush()
-            os._exit(rc)
-        return rc
-    finally:
-        # --max-memory-gb lasts one command (main() is called many times in tests)
-        if saved_budget is None:
-            os.environ.pop("POINTCAL_MAX_MEMORY_GB", None)
-        else:
-            os.environ["POINTCAL_MAX_MEMORY_GB"] = saved_budget
-
-
-def _main(argv: list[str] | None) -> int:
-    try:
-        # In non-standalone mode typer returns the exit code (e.g. 130 for Ctrl-C).
-        rc = app(args=argv, standalone_mode=False)
-        if isinstance(rc, int):
-            if rc == EXIT_INTERRUPTED:  # typer turned Ctrl-C into this code, silently
-                _say("interrupted (Ctrl-C); no partial output set was left")
-            return rc
-    except SystemExit as exc:  # typer/click exits (e.g. --help) pass through
-        return int(exc.code or 0) if not isinstance(exc.code, str) else 1
-    except KeyboardInterrupt as exc:
-        return _fail(exc)
-    except Exception as exc:
-        # Usage errors: typer >= 0.29 bundles its own click, older typer uses click itself,
-        # so recognise both by behaviour rather than by class.
-        if not isinstance(exc, PointcalError):
-            if hasattr(exc, "show") and isinstance(getattr(exc, "exit_code", None), int):
-                # click's usage error, as one line with where to look for help
-                ctx = getattr(exc, "ctx", None)
-                where = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
-                fmt = getattr(exc, "format_message", None)
-                msg = str(fmt() if fmt else exc).strip()
-                if msg:  # (empty: a group called bare, whose help was just shown)
-                    _say(f"{msg}{where}")
-                return exc.exit_code
-            if type(exc).__name__ == "Abort" and not _is_interrupt(exc):
-                return 1
-        return _fail(exc)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+__all__ = ["app", "main"]

@@ -115,12 +115,13 @@ def simulate(
     inst = Instrument.load(instrument)
     check_simulation(settings, inst.n_detectors)
     total = len(settings.snr) * len(settings.rho_deg)
-    _common.err_console.print(
-        f"simulating {len(settings.snr)} SNR x {len(settings.rho_deg)} roll cells "
-        f"({settings.criterion}/{settings.search}, {inst.name})"
-    )
     with output_set(Path(out)):
         ensure_writable_dir(Path(out))
+        # said once the output folder is held (a second run into it has been refused)
+        _common.err_console.print(
+            f"simulating {len(settings.snr)} SNR x {len(settings.rho_deg)} roll cells "
+            f"({settings.criterion}/{settings.search}, {inst.name})"
+        )
         with _common.progress(True) as prog:
             task = prog.add_task("simulating", total=total)
             # the callback's total includes the wide-gap extension run
