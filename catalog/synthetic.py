@@ -281,6 +281,23 @@ def _positions_outside_gaps(rng, n, draw, params):
 
 
 # ------------------------------------------------------------------ populations
+def _stellar_result(rng, l_deg, b_deg, s12, colours, ext_scale, u):
+    """A stellar population's fluxes from S12 and its colours (log10 of S25/S12, S60/S25,
+    S100/S60), its extent, and the quantiles of its 100 um grade and noise (``u[4:6]``)."""
+    c1, c2, c3 = colours
+    s25 = s12 * 10**c1
+    s60 = s25 * 10**c2
+    s100 = s60 * 10**c3
+    ext = rng.exponential(ext_scale, s12.size)
+    return (
+        l_deg,
+        b_deg,
+        np.stack([s12, s25, s60, s100]),
+        ext,
+        {"grade_100": u[4], "noise_100": u[5]},
+    )
+
+
 def _star_population(rng, n, p):
     """Photospheres: Rayleigh-Jeans colours, S12 a power law; moderately flattened."""
     q = p["star"]
@@ -295,17 +312,7 @@ def _star_population(rng, n, p):
     c1 = -0.62 + 0.05 * ndtri(u[1])  # log10(S25/S12)
     c2 = -0.74 + 0.08 * ndtri(u[2])  # log10(S60/S25)
     c3 = -0.42 + 0.10 * ndtri(u[3])  # log10(S100/S60)
-    s25 = s12 * 10**c1
-    s60 = s25 * 10**c2
-    s100 = s60 * 10**c3
-    ext = rng.exponential(q["ext_scale"], n)
-    return (
-        l_deg,
-        b_deg,
-        np.stack([s12, s25, s60, s100]),
-        ext,
-        {"grade_100": u[4], "noise_100": u[5]},
-    )
+    return _stellar_result(rng, l_deg, b_deg, s12, (c1, c2, c3), q["ext_scale"], u)
 
 
 def _evolved_population(rng, n, p):
@@ -317,17 +324,7 @@ def _evolved_population(rng, n, p):
     c1 = -0.10 + 0.20 * ndtri(u[1])
     c2 = -0.50 + 0.20 * ndtri(u[2])
     c3 = q["log_s100_s60_mean"] + q["log_s100_s60_sigma"] * ndtri(u[3])
-    s25 = s12 * 10**c1
-    s60 = s25 * 10**c2
-    s100 = s60 * 10**c3
-    ext = rng.exponential(q["ext_scale"], n)
-    return (
-        l_deg,
-        b_deg,
-        np.stack([s12, s25, s60, s100]),
-        ext,
-        {"grade_100": u[4], "noise_100": u[5]},
-    )
+    return _stellar_result(rng, l_deg, b_deg, s12, (c1, c2, c3), q["ext_scale"], u)
 
 
 def _compact_hii_population(rng, n, p):
