@@ -291,3 +291,54 @@ def test_broken_power_law_quantiles():
     # without a break: a single power law
     s1 = _broken_power_law(u, 2.0, 1.5)
     assert np.mean(s1 >= 20.0) == pytest.approx(10**-1.5, abs=2e-5)
+
+
+def _colour_table_l_star():
+    """log L* of the colour table's luminosity function, from its header."""
+    import re
+    from importlib import resources
+
+    text = resources.files("catalog").joinpath("data/synthetic_galaxy_colours.csv").read_text()
+    return float(re.search(r"log_l_star_lsun = ([0-9.]+)", text).group(1))
+
+
+def test_colour_weights_give_a_flux_limited_luminosity_distribution():
+    """Weighted, the real galaxies have the luminosity distribution of the galaxies at
+    one flux of a flux-limited sample: phi(L) L^1.5, phi the Saunders et al. (1990) form
+    with alpha = 1.23 and sigma = 0.724, written out here independently of the script."""
+    from catalog.synthetic import galaxy_colour_table
+
+    tab = galaxy_colour_table()
+    w = tab["flux_limited_weight"]
+    assert w.sum() == pytest.approx(1.0, abs=1e-4) and np.all(w > 0)
+    x_grid = np.linspace(6.0, 13.0, 7001)
+    y = 10.0 ** (x_grid - _colour_table_l_star())
+    pdf = y ** (1 - 1.23) * np.exp(-(np.log10(1 + y) ** 2) / (2 * 0.724**2)) * y**1.5
+    cdf = np.cumsum(pdf) / pdf.sum()
+    edges = np.array([8.5, 9.25, 9.75, 10.25, 10.75, 11.25])
+    expected = np.diff(np.interp(edges, x_grid, cdf))
+    got = np.histogram(tab["log_l60_lsun"], edges, weights=w)[0]
+    # a kernel of 0.2 dex smooths the samples' density: a few per cent per half-dex bin
+    assert np.all(np.abs(got - expected) < 0.04), (got.round(3), expected.round(3))
+    # and the weighting matters: unweighted, the samples hold far more faint galaxies
+    # (DustPedia's nearby galaxies are mostly below 10^9.5 L_sun)
+    faint = tab["log_l60_lsun"] < 9.25
+    expected_faint = np.interp(9.25, x_grid, cdf)
+    assert abs(w[faint].sum() - expected_faint) < 0.04
+    assert np.mean(faint) - expected_faint > 0.1
+
+
+def test_galaxy_colours_do_not_depend_on_s60(sky):
+    """The same S60/S100 distribution at every flux (a flux-limited sample in Euclidean
+    space has one luminosity distribution at every flux): faint and bright well-measured
+    galaxies agree (two-sample KS at the 1 % level)."""
+    from scipy.stats import ks_2samp
+
+    psc, _ = sky
+    g = psc[(psc["synth_pop"] == "galaxy") & (psc["q_60"] == 3) & (psc["q_100"] == 3)]
+    g = g[np.abs(_gal(g)[1]) > 20]  # away from the plane's confusion (100 um limits)
+    s60 = g["fnu_60"].to_numpy()
+    colour = np.log10(s60 / g["fnu_100"].to_numpy())
+    faint, bright = colour[(s60 >= 3) & (s60 < 10)], colour[s60 >= 10]
+    assert bright.size > 200
+    assert ks_2samp(faint, bright).pvalue > 0.01
