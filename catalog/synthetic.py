@@ -21,9 +21,8 @@ galaxy count):
   hot-dust excess at 12/25 um, a broken power law in their 350 um flux, placed as the
   tabulated compact-HII target;
 - ``galaxy``: isotropic, Euclidean counts in S60 (flatter above a fitted break: the
-  local excess of bright galaxies), colours S25/S60 and S60/S100 of real IRAS galaxies
-  (DustPedia and RIFSCz) weighted to the luminosity distribution of a flux-limited sample,
-  the same at every S60;
+  local excess of bright galaxies), colours S25/S60 and S60/S100 drawn from real IRAS
+  galaxies (DustPedia and RIFSCz);
 - ``cirrus``: cold, extended, confused detections (mostly 100 um only, poor grades).
 
 No source lies in the IRAS coverage gaps. The PSCz-like list masks the gaps and a zone of
@@ -98,9 +97,8 @@ def galaxy_colour_table() -> dict[str, np.ndarray]:
     -------
     dict
         ``sample`` (dustpedia | rifscz), ``log_s25_s60``, ``log_s60_s100``,
-        ``s25_detected`` (False: ``log_s25_s60`` is a 3-sigma bound), ``log_s60_jy``,
-        ``log_l60_lsun`` (nu L_nu at 60 um) and ``flux_limited_weight`` (sums to 1), one
-        entry a galaxy, sorted by S60.
+        ``s25_detected`` (False: ``log_s25_s60`` is a 3-sigma bound) and ``log_s60_jy``,
+        one entry a galaxy, sorted by S60.
     """
     text = resources.files("catalog").joinpath("data/synthetic_galaxy_colours.csv")
     rows = [r for r in csv.reader(text.read_text("utf-8").splitlines()) if r and r[0][0] != "#"]
@@ -111,25 +109,16 @@ def galaxy_colour_table() -> dict[str, np.ndarray]:
         "log_s60_s100": np.array([float(r[2]) for r in body]),
         "s25_detected": np.array([r[3] == "1" for r in body]),
         "log_s60_jy": np.array([float(r[4]) for r in body]),
-        "log_l60_lsun": np.array([float(r[5]) for r in body]),
-        "flux_limited_weight": np.array([float(r[6]) for r in body]),
     }
 
 
 @cache
-def _colour_cdf() -> tuple[np.ndarray, np.ndarray]:
-    """The sample galaxies from the warmest to the coldest S60/S100 and the cumulative
-    flux-limited weight in that order (ending at 1)."""
-    tab = galaxy_colour_table()
-    order = np.argsort(-tab["log_s60_s100"], kind="stable")
-    cum = np.cumsum(tab["flux_limited_weight"][order])
-    return order, cum / cum[-1]
-
-
-def _pick_colours(u) -> np.ndarray:
-    """Index of the sample galaxy of colour quantile ``u`` (warmest at 0)."""
-    order, cum = _colour_cdf()
-    return order[np.minimum(np.searchsorted(cum, u, side="right"), order.size - 1)]
+def _colour_window_order(k: int) -> np.ndarray:
+    """Per window of ``k`` neighbours in S60 (by its first index), the order of its
+    galaxies from the warmest to the coldest S60/S100, shape (m - k + 1, k)."""
+    c = galaxy_colour_table()["log_s60_s100"]
+    win = np.lib.stride_tricks.sliding_window_view(c, k)
+    return np.argsort(-win, axis=1, kind="stable")
 
 
 @cache
@@ -384,12 +373,16 @@ def _galaxy_population(rng, n, p):
         u[0], q["s60_min_jy"], q["s60_slope"], q["s60_break_jy"], q["s60_slope_bright"]
     )
     tab = galaxy_colour_table()
-    # Colours of a real galaxy, the same distribution at every S60: in Euclidean space the
-    # galaxies at any one flux have one luminosity distribution, phi(L) L^1.5, and colour
-    # follows luminosity (warmer S60/S100 at higher L60). The sample galaxies carry the
-    # weight that gives them that distribution; the quantile runs from the warmest to the
-    # coldest S60/S100 (so the evenly spread quantiles give evenly spread colours).
-    pick = _pick_colours(u[1])
+    # Colours of a real galaxy of similar S60: one of the ``colour_neighbours`` sample
+    # galaxies nearest in S60 (nearby bright galaxies are colder than faint distant ones).
+    k = int(q["colour_neighbours"])
+    m = tab["log_s60_s100"].size
+    centre = np.searchsorted(tab["log_s60_jy"], np.log10(s60))
+    start = np.clip(centre - k // 2, 0, m - k)
+    # within the window, the quantile runs from the warmest to the coldest S60/S100 (so the
+    # evenly spread quantiles give evenly spread colours, not a random permutation of them)
+    j = np.minimum((u[1] * k).astype(np.int64), k - 1)
+    pick = start + _colour_window_order(k)[start, j]
     jit = q["colour_jitter_dex"]
     c60_100 = tab["log_s60_s100"][pick] + rng.normal(0.0, jit, n)
     c25_60 = tab["log_s25_s60"][pick] + rng.normal(0.0, jit, n)

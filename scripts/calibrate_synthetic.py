@@ -20,17 +20,10 @@ parameters (control-sample grades), and the compact-source population (number, 1
 counts and temperatures) against the selected total and the galactic N(>= S) table at
 857/545/353 GHz under the 2003 SED model. No weekly-availability number enters.
 
-The galaxy colour table carries, per real galaxy, its 60 um luminosity and the weight that
-gives the table the luminosity distribution of a flux-limited sample (the galaxies at any
-one flux of the PSCz): phi(L) L^1.5, phi the 60 um luminosity function (Saunders et al.
-1990 form, slope and width of Takeuchi et al. 2003 for the PSCz, L* set to reproduce the
-RIFSCz sample's own median luminosity under its selection).
-
 Usage::
 
     python scripts/calibrate_synthetic.py --data ../shared/data        # tables + fit
     python scripts/calibrate_synthetic.py --fit-only                   # refit parameters
-    python scripts/calibrate_synthetic.py --galaxies-only              # colour table + galaxy fit
 """
 
 from __future__ import annotations
@@ -60,25 +53,12 @@ def _float(v):
     return x
 
 
-C_KM_S = 299_792.458
-H0_KM_S_MPC = 70.0  # for the RIFSCz distances (DustPedia's are its own, in Mpc)
-L_SUN_W = 3.828e26
-MPC_M = 3.0857e22
+def galaxy_colours(data_dir: Path) -> list[tuple[str, float, float, int, float]]:
+    """(sample, log10 S25/S60, log10 S60/S100, s25_detected, log10 S60/Jy) of real IRAS
+    galaxies, sorted by S60.
 
-
-def log_l60_lsun(s60_jy, d_mpc):
-    """log10 of nu L_nu at 60 um (L_sun) of a galaxy of S60 (Jy) at distance d (Mpc)."""
-    nu_hz = 2.99792458e8 / 60e-6
-    return math.log10(4 * math.pi * (d_mpc * MPC_M) ** 2 * s60_jy * 1e-26 * nu_hz / L_SUN_W)
-
-
-def galaxy_colours(data_dir: Path) -> list[tuple[str, float, float, int, float, float]]:
-    """(sample, log10 S25/S60, log10 S60/S100, s25_detected, log10 S60/Jy, log10 L60/L_sun)
-    of real IRAS galaxies, sorted by S60.
-
-    Galaxies with S60 and S100 detected (> 3 sigma) and a distance. Where S25 is not
-    detected the colour is the 3-sigma bound (``s25_detected = 0``): the generator draws
-    below it. L60 is nu L_nu at 60 um (DustPedia distances; RIFSCz from the redshift).
+    Galaxies with S60 and S100 detected (> 3 sigma). Where S25 is not detected the colour
+    is the 3-sigma bound (``s25_detected = 0``): the generator draws below it.
     """
     rows = []
     dp = data_dir / "dustpedia_chrisfit" / "DustPedia_Combined_Photometry_2.2.csv"
@@ -92,11 +72,8 @@ def galaxy_colours(data_dir: Path) -> list[tuple[str, float, float, int, float, 
             lim = s25 if det else 3 * e25
             if not lim > 0:
                 continue
-            d_mpc = _float(r["dist"])
-            if not d_mpc > 0:
-                continue
             rows.append(("dustpedia", math.log10(lim / s60), math.log10(s60 / s100), int(det),
-                         math.log10(s60), log_l60_lsun(s60, d_mpc)))  # fmt: skip
+                         math.log10(s60)))  # fmt: skip
     rf = data_dir / "mcirsed_iras_hatlas" / "iras_sample_data.csv"
     with open(rf, newline="") as fh:
         for r in csv.DictReader(fh):
@@ -108,86 +85,26 @@ def galaxy_colours(data_dir: Path) -> list[tuple[str, float, float, int, float, 
             lim = s25 if det else 3 * e25
             if not lim > 0:
                 continue
-            z = _float(r["z"])
-            d_mpc = C_KM_S * z / H0_KM_S_MPC * (1.0 + z / 2.0)  # luminosity distance, low z
             rows.append(("rifscz", math.log10(lim / s60), math.log10(s60 / s100), int(det),
-                         math.log10(s60 / 1000.0), log_l60_lsun(s60 / 1000.0, d_mpc)))  # fmt: skip
+                         math.log10(s60 / 1000.0)))  # fmt: skip
     return sorted(rows, key=lambda r: r[4])
 
 
-# 60 um luminosity function of PSCz galaxies: the analytic form of Saunders et al. (1990,
-# MNRAS 242, 318) with the slope and width Takeuchi, Yoshikawa & Ishii (2003, ApJ 587, L89)
-# fitted to the PSCz; L* is set here (below) so that the function reproduces the RIFSCz
-# sample's own luminosity distribution under that sample's selection.
-LF_ALPHA = 1.23
-LF_SIGMA = 0.724
-LOG_L_GRID = np.linspace(6.0, 13.0, 1401)
-KDE_DEX = 0.2  # kernel width of the samples' own density in log L60
-
-
-def _flux_limited_pdf(log_l, log_l_star):
-    """Density in log L60 of the galaxies at any one flux of a flux-limited sample in
-    Euclidean space: phi(L) L^1.5 (the volume in which a galaxy of L is seen)."""
-    x = 10.0 ** (np.asarray(log_l) - log_l_star)
-    phi = x ** (1.0 - LF_ALPHA) * np.exp(-(np.log10(1.0 + x) ** 2) / (2.0 * LF_SIGMA**2))
-    return phi * x**1.5
-
-
-def fit_l_star(rows) -> float:
-    """log10 L* (L_sun) for which the luminosity function, seen through the RIFSCz sample's
-    selection (each galaxy's S60; 0.025 < z < 0.19), gives that sample's median L60."""
-    from scipy.optimize import brentq
-
-    rf = [r for r in rows if r[0] == "rifscz"]
-    s60 = 10.0 ** np.array([r[4] for r in rf])
-    observed = float(np.median([r[5] for r in rf]))
-    # distance (Mpc) at which a galaxy of each grid L has each sample galaxy's flux
-    nu_hz = 2.99792458e8 / 60e-6
-    lum_w = 10.0**LOG_L_GRID * L_SUN_W
-    d_mpc = np.sqrt(lum_w[None, :] / (4 * np.pi * s60[:, None] * 1e-26 * nu_hz)) / MPC_M
-    z = d_mpc * H0_KM_S_MPC / C_KM_S
-    seen = (z > 0.025) & (z < 0.19)
-
-    def median_minus_observed(log_l_star):
-        pdf = _flux_limited_pdf(LOG_L_GRID, log_l_star)[None, :] * seen
-        tot = (pdf / pdf.sum(axis=1, keepdims=True)).sum(axis=0)
-        cdf = np.cumsum(tot) / tot.sum()
-        return float(np.interp(0.5, cdf, LOG_L_GRID)) - observed
-
-    return float(brentq(median_minus_observed, 7.5, 10.5, xtol=1e-3))
-
-
-def flux_limited_weights(rows, log_l_star) -> np.ndarray:
-    """Weight of each sample galaxy so that the weighted sample has the luminosity
-    distribution of a flux-limited sample (phi(L) L^1.5 over the samples' own density in
-    log L60, a Gaussian kernel of KDE_DEX), normalised to sum 1."""
-    log_l = np.array([r[5] for r in rows])
-    dens = np.exp(-0.5 * ((log_l[:, None] - log_l[None, :]) / KDE_DEX) ** 2).sum(axis=1)
-    w = _flux_limited_pdf(log_l, log_l_star) / dens
-    return w / w.sum()
-
-
-def write_colours(rows, path: Path, weights, log_l_star) -> None:
+def write_colours(rows, path: Path) -> None:
     with open(path, "w", newline="") as fh:
         fh.write(
             "# IRAS colours of real galaxies (S60 and S100 > 3 sigma), the synthetic sky's\n"
             "# galaxy colour distribution. sample: dustpedia = DustPedia photometry (IRAS\n"
             "# SCANPI; Clark et al. 2018, A&A 609, A37); rifscz = RIFSCz galaxies in H-ATLAS\n"
             "# fields (Drew & Casey 2022, ApJ 930, 142; IRAS FSC fluxes). s25_detected = 0:\n"
-            "# log_s25_s60 is the 3-sigma bound. log_l60_lsun: nu L_nu at 60 um (DustPedia\n"
-            "# distances; RIFSCz redshifts, H0 = 70). flux_limited_weight: the weight that\n"
-            "# gives the sample the luminosity distribution of a flux-limited sample, phi(L)\n"
-            "# L^1.5 over the samples' density in log L (phi: Saunders et al. 1990 form,\n"
-            "# alpha 1.23, sigma 0.724 of Takeuchi et al. 2003 for the PSCz; L* set so\n"
-            "# that the RIFSCz sample's median L60 under its selection is reproduced):\n"
-            f"# log_l_star_lsun = {log_l_star:.4f}\n"
+            "# log_s25_s60 is the 3-sigma bound. Sorted by S60 (the generator draws each\n"
+            "# galaxy's colours from the sample galaxies nearest in S60).\n"
             "# Written by scripts/calibrate_synthetic.py.\n"
         )
         w = csv.writer(fh)
-        w.writerow(["sample", "log_s25_s60", "log_s60_s100", "s25_detected", "log_s60_jy",
-                    "log_l60_lsun", "flux_limited_weight"])  # fmt: skip
-        for (s, a, b, d, f, lum), wt in zip(rows, weights, strict=True):
-            w.writerow([s, f"{a:.4f}", f"{b:.4f}", d, f"{f:.4f}", f"{lum:.3f}", f"{wt:.6g}"])
+        w.writerow(["sample", "log_s25_s60", "log_s60_s100", "s25_detected", "log_s60_jy"])
+        for s, a, b, d, f in rows:
+            w.writerow([s, f"{a:.4f}", f"{b:.4f}", d, f"{f:.4f}"])
 
 
 # ------------------------------------------------------- galactic target positions
@@ -643,33 +560,19 @@ class Fitter:
         warm-only predictions hinge on whether S25 is detected) and the bright end of the
         60 um counts (break and slope above it)."""
         v = self.vals
-        # a coarse grid over the whole range (the PSC's nominal 0.5 Jy at 25 um included),
-        # then a finer one around its best point
-        grid = [(lim25, lb, a2) for lim25 in np.arange(0.50, 2.01, 0.25)
-                for lb in (0.8, 1.2, 1.6, 2.0) for a2 in (0.8, 1.0, 1.2, 1.5)]  # fmt: skip
-        best = min((self.x_loss(*g), *g) for g in grid)
-        _, l0, b0, s0 = best
-        fine = [(lim25, lb, a2) for lim25 in (l0 - 0.125, l0, l0 + 0.125)
-                for lb in (b0 - 0.2, b0, b0 + 0.2) for a2 in (s0 - 0.1, s0, s0 + 0.1)
-                if lim25 > 0.3 and a2 > 0.5]  # fmt: skip
-        best = min([best] + [(self.x_loss(*g), *g) for g in fine])
-        best = tuple(float(x) for x in best)
+        best = None
+        for lim25 in np.arange(1.00, 2.01, 0.10):
+            for lb in np.arange(0.8, 1.81, 0.2):
+                for a2 in (0.8, 0.9, 1.0, 1.1, 1.2, 1.5):
+                    loss = self.x_loss(lim25, lb, a2)
+                    if best is None or loss < best[0]:
+                        best = (loss, float(lim25), float(lb), a2)
         loss, v["lim25"], lb, v["gal_slope_bright"] = best
         v["gal_break"] = 10**lb
         self.log(
             f"  25 um limit {v['lim25']:.2f} Jy; galaxy S60 slope above "
             f"{v['gal_break']:.1f} Jy {v['gal_slope_bright']:.2f} (loss {loss:.1f})"
         )
-
-    def run_galaxies(self):
-        """Refit only what the galaxy recipe sets (PSCz size, 60 um grade scale, the
-        extragalactic count table), the other populations' fitted values kept."""
-        self.log("galaxies only")
-        self.set_rows()
-        self.fit_stars_and_galaxies()
-        self.fit_galaxy_grades()
-        self.fit_galaxy_counts()
-        return self.vals
 
     def run(self, rounds):
         for rnd in range(rounds):
@@ -684,33 +587,10 @@ class Fitter:
         return self.vals
 
 
-def current_values(path: Path = DATA / "synthetic_sky.toml") -> dict:
-    """The template values of the parameter file as it is (the fitted ones)."""
-    p = tomllib.loads(path.read_text())
-    h, g, gr = p["compact_hii"], p["galaxy"], p["grades"]
-    return dict(
-        lim25=p["detection"]["limits_jy"][1], star_slope=p["star"]["s12_slope"],
-        hii_share=p["shares"]["compact_hii"], galaxy_share=p["shares"]["galaxy"],
-        hii_s350_min=h["s350_min_jy"], hii_slope=h["s350_slope"], hii_t_mean=h["t_mean_k"],
-        hii_t_dex=h["t_per_dex_k"], hii_t_sigma=h["t_sigma_k"], hii_break=h["s350_break_jy"],
-        hii_slope_bright=h["s350_slope_bright"], gal_break=g["s60_break_jy"],
-        gal_slope_bright=g["s60_slope_bright"], k60=gr["k_snr"][2], k100=gr["k_snr"][3],
-        s100=gr["scatter"][3], shape100=gr["scatter_shape"][3],
-    )  # fmt: skip
-
-
-def fit(seeds=(1, 2, 3), oversample: float = 2.0, rounds: int = 2, log=print, hii_iter=300,
-        galaxies_only=False):  # fmt: skip
-    """Fit the free parameters (see the module docstring); returns the template values.
-
-    ``galaxies_only``: start from the parameter file as it is and refit only the galaxy
-    parameters (after a change of the galaxy recipe or its colour table).
-    """
+def fit(seeds=(1, 2, 3), oversample: float = 2.0, rounds: int = 2, log=print, hii_iter=300):
+    """Fit the free parameters (see the module docstring); returns the template values."""
     f = Fitter(seeds, oversample, log)
     f.hii_iter = hii_iter
-    if galaxies_only:
-        f.vals.update(current_values())
-        return f.run_galaxies()
     return f.run(rounds)
 
 
@@ -727,7 +607,7 @@ def main(argv=None) -> int:
         "--seeds",
         type=int,
         nargs="+",
-        default=[1, 2, 3],
+        default=[1, 2],
         help="seeds of the fit's own skies (the fit uses their mean)",
     )
     ap.add_argument(
@@ -737,32 +617,18 @@ def main(argv=None) -> int:
         help="the fit's sky is this many times the PSC (expectations, not one draw)",
     )
     ap.add_argument("--rounds", type=int, default=1)
-    ap.add_argument(
-        "--galaxies-only",
-        action="store_true",
-        help="rewrite the galaxy colour table, refit only the galaxy parameters",
-    )
     args = ap.parse_args(argv)  # fmt: skip
     if not args.fit_only:
         rows = galaxy_colours(args.data)
-        log_l_star = fit_l_star(rows)
-        weights = flux_limited_weights(rows, log_l_star)
-        write_colours(rows, DATA / "synthetic_galaxy_colours.csv", weights, log_l_star)
-        print(
-            f"galaxy colours: {len(rows)} galaxies ({sum(r[3] for r in rows)} with S25); "
-            f"log L* {log_l_star:.3f}, effective sample {1.0 / np.sum(weights**2):.0f}"
-        )
-    if not (args.fit_only or args.galaxies_only):
+        write_colours(rows, DATA / "synthetic_galaxy_colours.csv")
+        print(f"galaxy colours: {len(rows)} galaxies ({sum(r[3] for r in rows)} with S25)")
         tables = write_positions(DATA / "synthetic_galactic_positions.toml")
         for k, t in tables.items():
             print(f"{k}: quadrant shares " + " ".join(f"{q:.3f}" for q in t["quadrants"]))
         write_params(INITIAL)
     import catalog.synthetic as syn
 
-    syn.galaxy_colour_table.cache_clear()
-    syn._colour_cdf.cache_clear()
-    vals = fit(seeds=args.seeds, oversample=args.oversample, rounds=args.rounds,
-               galaxies_only=args.galaxies_only)  # fmt: skip
+    vals = fit(seeds=args.seeds, oversample=args.oversample, rounds=args.rounds)
     write_params(vals)
     syn._params_cached.cache_clear()
     print(f"wrote {DATA / 'synthetic_sky.toml'}")
