@@ -108,6 +108,37 @@ def test_channel_ratios_of_galactic_counts(reduced):
         assert abs(r - r_pub) <= 0.15 * r_pub + 3 * sig, (ch, r, r_pub)
 
 
+def test_galaxy_submm_ratios_are_bounded_by_the_cold_component(reduced):
+    """Under the 2003 model a galaxy is warm + 20.9 K (beta = 2) dust, so S353/S857 and
+    S545/S857 can be no larger than the cold component's own ratios: the 353 GHz SNR-10
+    cell (1.54 Jy) counts no more galaxies than 857 GHz does above 1.54 Jy / that ratio
+    (~26.4 Jy, just below the SNR-100 threshold of 28.4 Jy). No galaxy colour can move
+    the one cell without the other (docs/catalogue.md)."""
+    from catalog.sky_calibration import predict_paper_fluxes
+
+    res, _ = reduced
+    f = res.flagged
+    gal = f[f["selected"] & (f["class"] == "extragalactic")]
+    pred = predict_paper_fluxes(gal)
+    s = {ch: pred[f"s{ch}_jy"].to_numpy(float) for ch in ("353", "545", "857")}
+    ok = np.isfinite(s["857"]) & (s["857"] > 0)
+    assert ok.sum() > 1000
+
+    def cold_ratio(nu_ghz):  # beta = 2 greybody at 20.9 K, relative to 857 GHz
+        hk = 0.0479924  # h / k in K per GHz
+        return (nu_ghz / 857) ** 5 * np.expm1(hk * 857 / 20.9) / np.expm1(hk * nu_ghz / 20.9)
+
+    for ch in ("353", "545"):
+        assert np.all(s[ch][ok] / s["857"][ok] <= cold_ratio(int(ch)) * (1 + 1e-6)), ch
+        # ...and the bright galaxies sit at that bound (their cold dust dominates)
+        bright = ok & (s["857"] > 10.0)
+        assert np.median(s[ch][bright] / s["857"][bright]) > 0.97 * cold_ratio(int(ch)), ch
+    thr = PUB["count_thresholds_jy"]
+    n353 = np.sum(s["353"] >= thr["353"][0] - 1e-9)
+    assert n353 <= np.sum(s["857"] >= thr["353"][0] / cold_ratio(353) - 1e-6)
+    assert thr["353"][0] / cold_ratio(353) < thr["857"][2]
+
+
 def test_galactic_positions_follow_the_tabulated_targets(reduced):
     res, _ = reduced
     tests = position_tests(res.flagged)
