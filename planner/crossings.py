@@ -37,7 +37,7 @@ import pandas as pd
 
 from catalog.errors import InputError
 from planner import channels as _channels
-from planner import geometry, passages, scanning
+from planner import geometry, passages, passages_sinusoidal, scanning
 
 ARCMIN = np.pi / (180.0 * 60.0)
 #: Beam sigmas added to the row's half extent for the default reach.
@@ -285,6 +285,15 @@ def find_passages_and_pairs(
             src, first, last, ring, d, ring2, bracketed = (
                 np.concatenate(x) for x in zip(*parts, strict=True)
             )
+        return src, ring, d, last - first + 1, ring2, bracketed
+    if coarse_rings is None and type(strategy) is scanning.Sinusoidal:
+        # a stepped search along the trajectory: a few ring evaluations per passage
+        # instead of coarse samples of the whole mission (planner.passages_sinusoidal)
+        src, first, last, ring, d, ring2, bracketed = passages_sinusoidal.stepped_passages(
+            P, Z, c_lo, c_hi, target_rad
+        )
+        if progress is not None:
+            progress.advance(task, len(P))
         return src, ring, d, last - first + 1, ring2, bracketed
     m = coarse_rings if coarse_rings is not None else passages.auto_coarse_rings(Z, c_lo, c_hi)
     runs = passages.bracketed_runs(P, Z, c_lo, c_hi, m, progress, task)

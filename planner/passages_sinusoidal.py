@@ -1,0 +1,239 @@
+"""Passages of the sinusoidal spin axis: a stepped search along the trajectory.
+
+Ring ``k`` crosses a source when ``f_k = p . z_k`` lies in the band ``[c_lo, c_hi]``
+(:mod:`planner.passages`).  The discrete second difference of ``f`` is ``p`` dotted into
+that of the trajectory, so ``|f_{k+1} - 2 f_k + f_{k-1}| <= B = max|z_{k+1} - 2 z_k + z_{k-1}|``
+(``|p| = 1``).  From two consecutive evaluated rings ``k, k + 1`` the rings ahead are then
+bounded by the extrapolated line and the curvature::
+
+    |f_{k+1+j} - f_{k+1} - j (f_{k+1} - f_k)| <= B j (j + 1) / 2
+
+which tells how many rings ahead are certainly on the same side of both band edges as
+ring ``k + 1`` (the root of a quadratic); the search evaluates the next pair of rings after
+them.  Every ring is thus either evaluated or certainly of the status of the last evaluated
+ring before it, and a change of the band test is only ever seen between two evaluated
+rings: the runs are exactly those of the ring-by-ring definition.  Far from the band the
+steps are long (hundreds of rings), near it they shrink to the crossing like a Newton step
+(the slope is the local one), inside the band they jump to the other edge.  About 18
+steps (two ring evaluations each) per source and year for the sinusoidal benchmark
+strategy (A = 10 deg, n = 4), against ~137 coarse samples of
+:func:`planner.passages.bracketed_runs`; and the search needs no envelope of a whole
+coarse interval, so no ring near a crossing is evaluated only to be certain.
+
+The sources are stepped together (vectorised, the finished ones dropped).  The bound holds
+for any sequence of unit vectors; the trajectory's smoothness only sets the step lengths.
+It is used for the built-in sinusoidal strategy (:func:`planner.crossings.find_passages`);
+user trajectories keep :func:`planner.passages.bracketed_runs`.
+
+The best ring and the pair of each passage (:func:`stepped_passages`) follow
+:func:`planner.passages.best_rings`: where ``f`` is proven monotone over the run and the
+root of ``f = cos(target)`` is bracketed to two rings, those two rings give the best ring
+and, most often, the pair; every other passage goes through
+:func:`planner.passages.best_rings` and :func:`planner.passages.pair_rings`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner import passages as _p
+
+
+def stepped_runs(P, Z, c_lo: float, c_hi: float):
+    """Runs ``(src, first, last, f_first, f_last)`` of any trajectory, by stepping.
+
+    Sorted by source, then ring; ``f`` is ``p . z`` at the run's first and last ring (the
+    same runs as :func:`planner.passages.bracketed_runs`).
+    """
+    K = len(Z)
+    n = len(P)
+    e = np.zeros(0, np.int64)
+    if n == 0:
+        return e, e, e, np.zeros(0), np.zeros(0)
+    dd, _, _ = _p._second_differences(Z)
+    # bound on |Delta^2 f| of the computed f: the trajectory's, plus float64 rounding of
+    # the dot products (a few 1e-16 per ring, the 1e-14 covers it many times)
+    B = float(dd.max()) * (1.0 + 1e-9) + 1e-14
+    hB = 0.5 * B
+    tol = _p.TOL
+    zx, zy, zz = (np.ascontiguousarray(Z[:, i]) for i in range(3))
+    # per zone of f_{k+1} (0 below the band, 1 inside, 2 above): the limit the rings ahead
+    # must stay short of, and the sign that turns "stay short of" into "stay below"
+    LIM = np.array([c_lo - tol, c_hi - tol, c_hi + tol])
+    SG = np.array([1.0, 1.0, -1.0])
+    lo_in = c_lo + tol
+    idx = np.arange(n)
+    px, py, pz = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
+    k = np.zeros(n, np.int64)
+    prev = np.zeros(n, bool)  # the band test of the last ring before k (none: out)
+    ss, sr, sf, es, er = [], [], [], [], []
+    while len(idx):
+        k1 = k + 1  # k <= K - 2: both rings exist
+        f0 = np.take(zx, k) * px
+        t = np.take(zy, k)
+        t *= py
+        f0 += t
+        t = np.take(zz, k)
+        t *= pz
+        f0 += t
+        f1 = np.take(zx, k1) * px
+        t = np.take(zy, k1)
+        t *= py
+        f1 += t
+        t = np.take(zz, k1)
+        t *= pz
+        f1 += t
+        in0 = (f0 >= c_lo) & (f0 <= c_hi)
+        a1 = f1 >= c_lo
+        b1 = f1 > c_hi
+        in1 = a1 & ~b1
+        # changes of the band test: before k -> k, and k -> k + 1
+        ch = np.flatnonzero(in0 ^ prev)
+        if len(ch):
+            up = in0[ch]
+            c = ch[up]
+            ss.append(idx[c])
+            sr.append(k[c])
+            sf.append(f0[c])
+            c = ch[~up]
+            es.append(idx[c])
+            er.append(k[c] - 1)
+        ch = np.flatnonzero(in1 ^ in0)
+        if len(ch):
+            up = in1[ch]
+            c = ch[up]
+            ss.append(idx[c])
+            sr.append(k1[c])
+            sf.append(f1[c])
+            c = ch[~up]
+            es.append(idx[c])
+            er.append(k[c])
+        # rings k + 1 + j (j >= 1) certainly keep the status of k + 1 while the envelope
+        # f1 + j s +- hB j (j + 1) stays short of the limit: j < the root of
+        # hB j^2 + b j - d = 0, b = sg s + hB, d = sg (lim - f1)
+        z1 = a1.view(np.int8) + b1.view(np.int8)
+        sg = np.take(SG, z1)
+        d = np.take(LIM, z1)
+        d -= f1
+        d *= sg
+        s = f1 - f0
+        b = s * sg
+        b += hB
+        np.maximum(d, 0.0, out=t)
+        t *= 4.0 * hB
+        t += b * b
+        np.sqrt(t, out=t)
+        t -= b
+        t *= 1.0 / (2.0 * hB)
+        t[d <= 0] = 0.0
+        ii = np.flatnonzero(in1)
+        if len(ii):
+            # inside the band the lower edge bounds the steps too
+            d2 = np.take(f1, ii) - lo_in
+            b2 = hB - np.take(s, ii)
+            j2 = np.sqrt(b2 * b2 + 4.0 * hB * np.maximum(d2, 0.0)) - b2
+            j2 *= 1.0 / (2.0 * hB)
+            j2[d2 <= 0] = 0.0
+            t[ii] = np.minimum(np.take(t, ii), j2)
+        # the largest whole j strictly below the root, with room for its rounding
+        t -= 1e-9 * (1.0 + t)
+        np.floor(t, out=t)
+        np.maximum(t, 0.0, out=t)
+        np.minimum(t, K, out=t)
+        k += 2
+        k += t.astype(np.int64)
+        prev = in1
+        if k.max() < K - 1:
+            continue
+        done = k >= K
+        if done.any():
+            # every ring to the end keeps the status of k + 1: close the open runs
+            c = np.flatnonzero(done & in1)
+            if len(c):
+                es.append(idx[c])
+                er.append(np.full(len(c), K - 1, np.int64))
+            keep = np.flatnonzero(~done)
+            idx, px, py, pz, k, prev = (np.take(x, keep) for x in (idx, px, py, pz, k, prev))
+        # the last ring alone: step back one ring (ring K - 2 is certain, no change seen)
+        k[k == K - 1] = K - 2
+    if not ss:
+        return e, e, e, np.zeros(0), np.zeros(0)
+    ss, sr, sf = (np.concatenate(x) for x in (ss, sr, sf))
+    es, er = np.concatenate(es), np.concatenate(er)
+    # the events of one source come in ring order: a stable sort by source orders them all
+    o = np.argsort(ss, kind="stable")
+    src, first, f_first = np.take(ss, o), np.take(sr, o), np.take(sf, o)
+    last = np.take(er, np.argsort(es, kind="stable"))
+    f_last = _p._dot_rows(np.take(P, src, axis=0), Z, last)
+    return src, first, last, f_first, f_last
+
+
+def stepped_passages(P, Z, c_lo: float, c_hi: float, target_rad: float):
+    """Passages found by :func:`stepped_runs`, with the best ring and pair of each.
+
+    Returns ``(src, first, last, best, d_best, ring2, bracketed)`` sorted by source then
+    ring, as :func:`planner.passages.ecliptic_passages`.
+    """
+    runs = stepped_runs(P, Z, c_lo, c_hi)
+    return _best_and_pairs(P, Z, *runs, target_rad, c_lo, c_hi)
+
+
+def _best_and_pairs(P, Z, src, first, last, f_a, f_b, target_rad, c_lo, c_hi):
+    """Best ring and pair of each run: two ring evaluations where the root is bracketed.
+
+    The fast case is the one of :func:`planner.passages.best_rings`: ``f`` strictly monotone
+    over the run (its mean step exceeds what the curvature can change over the run), the root
+    of ``f = cos(target)`` inside it and bracketed to two rings ``w, w + 1``; then ``|D|`` is
+    V-shaped and one of them is the best ring.  The pair is the other one when ``D`` changes
+    sign between them and the best ring's other neighbour is in the run (``D`` keeps its sign
+    there).  Every other run goes the general way.
+    """
+    nr = len(src)
+    if nr == 0:
+        e = np.zeros(0, np.int64)
+        return e, e, e, e, np.zeros(0), e, np.zeros(0, bool)
+    _, kap, eps = _p._second_differences(Z)
+    fmax = max(abs(c_lo), abs(c_hi))
+    a2 = float(np.max(kap * fmax + eps)) + _p.TOL
+    c0 = np.cos(target_rad)
+    span = (last - first).astype(np.float64)
+    slope = (f_b - f_a) / np.maximum(span, 1.0)
+    mono = (span >= 2) & (np.abs(slope) > a2 * (span - 1.0) + _p.TOL)
+    mono &= (f_a - c0) * (f_b - c0) <= 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k_lin = first + (c0 - f_a) / slope
+        half = (a2 * span**2 / 8.0 + _p.TOL) / np.abs(slope)
+        lo_w = np.ceil(k_lin - half) - 1.0
+        hi_w = np.floor(k_lin + half) + 1.0
+    mono &= np.isfinite(lo_w) & np.isfinite(hi_w)
+    w0 = np.clip(np.where(mono, lo_w, first), first, last).astype(np.int64)
+    w1 = np.clip(np.where(mono, hi_w, last), first, last).astype(np.int64)
+    fast = mono & (w1 == w0 + 1)
+    Ps = np.take(P, src, axis=0)
+    d0 = np.arccos(np.clip(_p._dot_rows(Ps, Z, w0), -1.0, 1.0)) - target_rad
+    d1 = np.arccos(np.clip(_p._dot_rows(Ps, Z, np.minimum(w0 + 1, len(Z) - 1)), -1.0, 1.0))
+    d1 -= target_rad
+    second = np.abs(d1) < np.abs(d0)
+    best = w0 + second
+    d_best = np.where(second, d1, d0)
+    ring2 = w0 + ~second
+    # the pair is settled where D changes sign and the best ring's other neighbour is in
+    # the run (f strictly monotone: no second sign change there)
+    bracketed = (d0 * d1 < 0) & (second | (w0 > first))
+    known = fast & bracketed
+    slow = np.flatnonzero(~fast)
+    if len(slow):
+        bst, dbst = _p.best_rings(
+            P, Z, src[slow], first[slow], last[slow], f_a[slow], f_b[slow], target_rad, c_lo, c_hi
+        )
+        best[slow], d_best[slow] = bst, dbst
+    rest = np.flatnonzero(~known)
+    if len(rest):
+        ring2[rest], bracketed[rest] = _p.pair_rings(
+            P, Z, src[rest], best[rest], d_best[rest], target_rad
+        )
+    bracketed[known] = True
+    return src, first, last, best, d_best, ring2, bracketed
+
+
+__all__ = ["stepped_passages", "stepped_runs"]
