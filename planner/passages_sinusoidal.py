@@ -38,6 +38,13 @@ import numpy as np
 
 from planner import passages as _p
 
+#: The stepping stops when fewer sources than this (or a sixteenth of them) are left; the
+#: coarse-sample search finds their runs.
+TAIL_SOURCES = 512
+
+#: Spacing of the far-field pass, in units of the bracketed search's coarse spacing.
+FAR_FIELD_FACTOR = 8
+
 
 def stepped_runs(P, Z, c_lo: float, c_hi: float):
     """Runs ``(src, first, last, f_first, f_last)`` of any trajectory, by stepping.
@@ -67,7 +74,13 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
     k = np.zeros(n, np.int64)
     prev = np.zeros(n, bool)  # the band test of the last ring before k (none: out)
     ss, sr, sf, es, er = [], [], [], [], []
+    tail = max(32, min(TAIL_SOURCES, n // 16))
     while len(idx):
+        if len(idx) < tail:
+            # the few slow sources left (long grazing or polar passages) would make each
+            # step cost the overhead of the array operations: the coarse-sample search
+            # takes them, whole
+            break
         k1 = k + 1  # k <= K - 2: both rings exist
         f0 = np.take(zx, k) * px
         t = np.take(zy, k)
@@ -136,12 +149,11 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             j2[d2 <= 0] = 0.0
             t[ii] = np.minimum(np.take(t, ii), j2)
         # the largest whole j strictly below the root, with room for its rounding
-        t -= 1e-9 * (1.0 + t)
-        np.floor(t, out=t)
+        t *= 1.0 - 1e-9
+        t -= 1e-9
         np.maximum(t, 0.0, out=t)
-        np.minimum(t, K, out=t)
         k += 2
-        k += t.astype(np.int64)
+        k += t.astype(np.int64)  # (truncation: floor, t >= 0)
         prev = in1
         if k.max() < K - 1:
             continue
@@ -156,15 +168,32 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             idx, px, py, pz, k, prev = (np.take(x, keep) for x in (idx, px, py, pz, k, prev))
         # the last ring alone: step back one ring (ring K - 2 is certain, no change seen)
         k[k == K - 1] = K - 2
-    if not ss:
-        return e, e, e, np.zeros(0), np.zeros(0)
-    ss, sr, sf = (np.concatenate(x) for x in (ss, sr, sf))
-    es, er = np.concatenate(es), np.concatenate(er)
+    if ss:
+        ss, sr, sf = (np.concatenate(x) for x in (ss, sr, sf))
+        es, er = np.concatenate(es), np.concatenate(er)
+    else:
+        ss, sr, es, er, sf = e, e, e, e, np.zeros(0)
+    rest = idx
+    if len(rest):
+        redo = np.zeros(n, bool)
+        redo[rest] = True
+        keep = np.flatnonzero(~np.take(redo, ss))
+        ss, sr, sf = np.take(ss, keep), np.take(sr, keep), np.take(sf, keep)
+        keep = np.flatnonzero(~np.take(redo, es))
+        es, er = np.take(es, keep), np.take(er, keep)
     # the events of one source come in ring order: a stable sort by source orders them all
     o = np.argsort(ss, kind="stable")
     src, first, f_first = np.take(ss, o), np.take(sr, o), np.take(sf, o)
     last = np.take(er, np.argsort(es, kind="stable"))
     f_last = _p._dot_rows(np.take(P, src, axis=0), Z, last)
+    if len(rest):
+        b = _p.bracketed_runs(P[rest], Z, c_lo, c_hi, _p.auto_coarse_rings(Z, c_lo, c_hi))
+        parts = [(src, first, last, f_first, f_last), (np.take(rest, b[0]), *b[1:])]
+        src, first, last, f_first, f_last = (np.concatenate(x) for x in zip(*parts, strict=True))
+        o = np.argsort(src, kind="stable")
+        src, first, last, f_first, f_last = (
+            np.take(x, o) for x in (src, first, last, f_first, f_last)
+        )
     return src, first, last, f_first, f_last
 
 
