@@ -25,7 +25,9 @@ Definitions (see ``docs/planning.md``):
 Speed: the passages are found from the trajectory, not by scanning every ring
 (:mod:`planner.passages`): in closed form for the ecliptic spin axis, by a bracketed root
 find on a coarse trajectory for any other (the curvature of the trajectory bounds how far
-the ring-to-ring ``p . z_k`` can stray from a straight line between two coarse samples).
+the ring-to-ring ``p . z_k`` can stray from a straight line between two coarse samples);
+the sinusoidal strategy steps along the trajectory with the same bound, from one pair of
+rings to the next ring whose status is not certain (:mod:`planner.passages_sinusoidal`).
 The cost is linear in sources and in mission length, the memory proportional to the
 passages found, and the passages are exactly the runs of crossing rings defined above.
 """
@@ -239,9 +241,10 @@ def find_passages(
     Returns ``(src, ring, d, n_rings)`` sorted by source then ring: the index into ``P``,
     the ring of minimum ``|D|`` (earliest on ties), its ``D = omega - target`` (rad) and the
     number of consecutive crossing rings.  The runs come from the closed form for the
-    ecliptic spin axis, from a bracketed root find on the coarse trajectory otherwise
-    (:mod:`planner.passages`); ``coarse_rings`` (default: from the trajectory's curvature)
-    changes only the speed.
+    ecliptic spin axis, from a stepped search along the trajectory for the sinusoidal one
+    (:mod:`planner.passages_sinusoidal`), from a bracketed root find on the coarse
+    trajectory otherwise (:mod:`planner.passages`); ``coarse_rings`` (default: from the
+    trajectory's curvature) forces the bracketed search and changes only the speed.
     """
     return find_passages_and_pairs(
         P,
@@ -412,9 +415,10 @@ def compute_crossings(
         Override the crossing reach (default: row half extent + 3 sigma).
     coarse_rings : int, optional
         Spacing (rings) of the coarse trajectory of the bracketed root find; forces that
-        search even for the ecliptic spin axis (speed only; the passages do not depend
-        on it).  Default: the closed form for the ecliptic spin axis, else a spacing
-        chosen from the trajectory's curvature.
+        search even for the ecliptic and sinusoidal spin axes (speed only; the passages do
+        not depend on it).  Default: the closed form for the ecliptic spin axis, the
+        stepped search for the sinusoidal one, else a spacing chosen from the
+        trajectory's curvature.
     progress : (rich Progress, task id), optional
         Advanced by the number of sources processed.
 

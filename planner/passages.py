@@ -15,7 +15,9 @@ Two ways to find the runs, one result:
   revolution around the source's longitude, solved in closed form and mapped to ring
   indices; the first and last ring of every run are then checked with ``f`` itself, which
   settles the rounding of the closed form.
-- **Any other trajectory** (sinusoidal, user classes): ``f`` is sampled every ``M`` rings
+- **Any other trajectory** (user classes, or a forced coarse spacing; the built-in
+  sinusoidal strategy steps along the trajectory instead, :mod:`planner.passages_sinusoidal`,
+  with the same curvature bound): ``f`` is sampled every ``M`` rings
   (a coarse trajectory).  Between two samples ``a, b`` the ring-to-ring sequence deviates
   from the straight line through ``f_a, f_b`` by at most ``max|z_{i+1} - 2 z_i + z_{i-1}|
   (k - a)(b - k) / 2`` (the discrete second difference of ``f`` is ``p`` dotted into that of

@@ -20,8 +20,12 @@ strategy (A = 10 deg, n = 4), against ~137 coarse samples of
 :func:`planner.passages.bracketed_runs`; and the search needs no envelope of a whole
 coarse interval, so no ring near a crossing is evaluated only to be certain.
 
-The sources are stepped together (vectorised, the finished ones dropped).  The bound holds
-for any sequence of unit vectors; the trajectory's smoothness only sets the step lengths.
+The sources are stepped together (vectorised, the finished ones dropped); the few slow
+ones left at the end (long grazing or polar passages, where every step would cost the
+overhead of a dozen array operations) go to :func:`planner.passages.bracketed_runs`.  The
+bound holds for any sequence of unit vectors; the trajectory's smoothness only sets the
+step lengths.  Tried and dropped: a float32 coarse pass to jump over the intervals far
+from the band (it cost as much as the steps it saved, and more for large amplitudes).
 It is used for the built-in sinusoidal strategy (:func:`planner.crossings.find_passages`);
 user trajectories keep :func:`planner.passages.bracketed_runs`.
 
@@ -41,9 +45,6 @@ from planner import passages as _p
 #: The stepping stops when fewer sources than this (or a sixteenth of them) are left; the
 #: coarse-sample search finds their runs.
 TAIL_SOURCES = 512
-
-#: Spacing of the far-field pass, in units of the bracketed search's coarse spacing.
-FAR_FIELD_FACTOR = 8
 
 
 def stepped_runs(P, Z, c_lo: float, c_hi: float):
