@@ -471,6 +471,10 @@ def compute_crossings(
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
+    if coarse_rings is None and type(strategy) is scanning.Sinusoidal:
+        # the stepped search holds a few numbers per source whatever the mission length,
+        # and each of its steps is a dozen array operations: many sources at once
+        chunk = max(chunk, passages_sinusoidal.SOURCES_PER_CHUNK)
     parts = [
         passage_columns(
             P,

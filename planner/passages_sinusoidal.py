@@ -42,6 +42,9 @@ import numpy as np
 
 from planner import passages as _p
 
+#: Sources per call of the crossing search for this strategy (its arrays do not grow
+#: with the mission, and a step costs less per source on more sources).
+SOURCES_PER_CHUNK = 1 << 16
 #: The stepping stops when fewer sources than this (or a sixteenth of them) are left; the
 #: coarse-sample search finds their runs.
 TAIL_SOURCES = 512
