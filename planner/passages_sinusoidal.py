@@ -68,6 +68,7 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
     hB = 0.5 * B
     tol = _p.TOL
     zx, zy, zz = (np.ascontiguousarray(Z[:, i]) for i in range(3))
+    zx1, zy1, zz1 = zx[1:], zy[1:], zz[1:]  # ring k + 1 at index k
     # per zone of f_{k+1} (0 below the band, 1 inside, 2 above): the limit the rings ahead
     # must stay short of, and the sign that turns "stay short of" into "stay below"
     LIM = np.array([c_lo - tol, c_hi - tol, c_hi + tol])
@@ -85,7 +86,7 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             # step cost the overhead of the array operations: the coarse-sample search
             # takes them, whole
             break
-        k1 = k + 1  # k <= K - 2: both rings exist
+        # k <= K - 2: both rings exist
         f0 = np.take(zx, k) * px
         t = np.take(zy, k)
         t *= py
@@ -93,17 +94,17 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
         t = np.take(zz, k)
         t *= pz
         f0 += t
-        f1 = np.take(zx, k1) * px
-        t = np.take(zy, k1)
+        f1 = np.take(zx1, k) * px
+        t = np.take(zy1, k)
         t *= py
         f1 += t
-        t = np.take(zz, k1)
+        t = np.take(zz1, k)
         t *= pz
         f1 += t
         in0 = (f0 >= c_lo) & (f0 <= c_hi)
-        a1 = f1 >= c_lo
-        b1 = f1 > c_hi
-        in1 = a1 & ~b1
+        # zone of ring k + 1: 0 below the band, 1 inside, 2 above
+        z1 = (f1 >= c_lo).view(np.int8) + (f1 > c_hi).view(np.int8)
+        in1 = z1 == 1
         # changes of the band test: before k -> k, and k -> k + 1
         ch = np.flatnonzero(in0 ^ prev)
         if len(ch):
@@ -120,7 +121,7 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             up = in1[ch]
             c = ch[up]
             ss.append(idx[c])
-            sr.append(k1[c])
+            sr.append(k[c] + 1)
             sf.append(f1[c])
             c = ch[~up]
             es.append(idx[c])
@@ -128,7 +129,6 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
         # rings k + 1 + j (j >= 1) certainly keep the status of k + 1 while the envelope
         # f1 + j s +- hB j (j + 1) stays short of the limit: j < the root of
         # hB j^2 + b j - d = 0, b = sg s + hB, d = sg (lim - f1)
-        z1 = a1.view(np.int8) + b1.view(np.int8)
         sg = np.take(SG, z1)
         d = np.take(LIM, z1)
         d -= f1
@@ -141,7 +141,8 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
         t += b * b
         np.sqrt(t, out=t)
         t -= b
-        t *= 1.0 / (2.0 * hB)
+        # (the factor also makes room for the rounding of the root, below)
+        t *= (1.0 - 1e-9) / (2.0 * hB)
         t[d <= 0] = 0.0
         ii = np.flatnonzero(in1)
         if len(ii):
@@ -149,11 +150,10 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             d2 = np.take(f1, ii) - lo_in
             b2 = hB - np.take(s, ii)
             j2 = np.sqrt(b2 * b2 + 4.0 * hB * np.maximum(d2, 0.0)) - b2
-            j2 *= 1.0 / (2.0 * hB)
+            j2 *= (1.0 - 1e-9) / (2.0 * hB)
             j2[d2 <= 0] = 0.0
             t[ii] = np.minimum(np.take(t, ii), j2)
         # the largest whole j strictly below the root, with room for its rounding
-        t *= 1.0 - 1e-9
         t -= 1e-9
         np.maximum(t, 0.0, out=t)
         k += 2
