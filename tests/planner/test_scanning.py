@@ -36,12 +36,13 @@ def test_ring_times_rejects_bad_mission(bad):
 
 def test_ecliptic_follows_anti_sun_in_the_ecliptic():
     s = Ecliptic(start_lon_deg=30.0)
-    t = np.array([0.0, YEAR / 4, YEAR / 2, YEAR])
+    # quarter-year steps: a half-turn step is exactly the branch cut of np.unwrap
+    t = np.array([0.0, YEAR / 4, YEAR / 2, 3 * YEAR / 4, YEAR])
     lon, lat = _lonlat_deg(s.spin_axis(t))
     np.testing.assert_allclose(lat, 0.0, atol=1e-12)
     # one revolution per 365.25 days, starting at start_lon_deg
     np.testing.assert_allclose(
-        np.unwrap(np.radians(lon)), np.radians([30, 120, 210, 390]), atol=1e-12
+        np.unwrap(np.radians(lon)), np.radians([30, 120, 210, 300, 390]), atol=1e-12
     )
 
 
