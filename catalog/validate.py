@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from catalog import sed
+from catalog import censored, sed
 from catalog import sed_calibrated as cal
 from catalog.errors import InputError
 from catalog.flux import FLAG_NO_SOLUTION, FLAG_S25_LIMIT, fit_galaxies
@@ -117,7 +117,58 @@ def _split_keys(prefix, ratio):
     }
 
 
-def _row(set_name, band, pred, pred_band, meas, fitted, reasons, s25_limit, extra=None):
+def _censored_keys(pred, meas, fitted, s25_limit, selection) -> dict:
+    """Censored statistics (:func:`catalog.censored.censored_ratio`), overall and per subset.
+
+    Every fitted galaxy is scored: those with a value by their ratio, those without as
+    below the catalogue's limit (``selection``).
+    """
+    has = np.isfinite(meas)
+    selection, note = selection
+    keys = {"selection": {**selection.as_dict(), **note}}
+    for suf, sub in (("", fitted), ("_s25_detected", fitted & ~s25_limit),
+                     ("_s25_upper_limit", fitted & s25_limit)):  # fmt: skip
+        c = censored.censored_ratio(pred[sub], meas[sub], has[sub], selection)
+        keys.update({
+            f"median_ratio_cens{suf}": c["median"], f"p16_cens{suf}": c["p16"],
+            f"p84_cens{suf}": c["p84"], f"median_lo_cens{suf}": c["median_lo"],
+            f"median_hi_cens{suf}": c["median_hi"],
+            f"n_cens{suf}": c["n_entries"] + c["n_censored"], f"n_missing{suf}": c["n_censored"],
+        })  # fmt: skip
+    return keys
+
+
+def _spire_keys(pred_spire, spire, fitted, s25_limit, has_value) -> dict:
+    """Predicted / measured at the nearest SPIRE band, over every galaxy SPIRE measured.
+
+    SPIRE's aperture fluxes are not flux-limited (a faint galaxy has a small or negative
+    value, not none), so this score is not conditioned on the measured flux. The ratio's
+    percentiles are those of ``measured / predicted`` inverted (``1 / median``, ``1 / p84``,
+    ``1 / p16``): identical to predicted / measured where every value is positive, and
+    defined where some are not. ``*_with_value`` / ``*_without_value``: the galaxies with /
+    without a value in the Planck band (what the Planck scoring keeps / cannot see).
+    """
+    pred_spire, (col, _nu, flux, _err) = pred_spire, spire
+    ok = fitted & np.isfinite(flux) & np.isfinite(pred_spire) & (pred_spire > 0)
+    keys = {"spire_column": col}
+    for suf, sub in (("", ok), ("_s25_detected", ok & ~s25_limit),
+                     ("_s25_upper_limit", ok & s25_limit)):  # fmt: skip
+        for part, m in (("", sub), ("_with_value", sub & has_value),
+                        ("_without_value", sub & ~has_value)):  # fmt: skip
+            q = flux[m] / pred_spire[m]
+            med = p16 = p84 = None
+            if q.size:
+                q16, q50, q84 = np.percentile(q, [16, 50, 84])
+                med = float(1 / q50) if q50 > 0 else None
+                p16 = float(1 / q84) if q84 > 0 else None
+                p84 = float(1 / q16) if q16 > 0 else None
+            keys.update({f"median_ratio_spire{part}{suf}": med, f"p16_spire{part}{suf}": p16,
+                         f"p84_spire{part}{suf}": p84, f"n_spire{part}{suf}": int(m.sum())})  # fmt: skip
+    return keys
+
+
+def _row(set_name, band, pred, pred_band, meas, fitted, reasons, s25_limit, extra=None,
+         selection=None):  # fmt: skip
     good_meas = np.isfinite(meas) & (meas > 0)
     use = fitted & good_meas
     dropped = {}
@@ -159,6 +210,8 @@ def _row(set_name, band, pred, pred_band, meas, fitted, reasons, s25_limit, extr
                 "median_band_over_mono": _percentiles(pred_band[use] / pred[use])[0],
             }
         )
+    if selection is not None:
+        row.update(_censored_keys(pred, meas, fitted, s25_limit, selection))
     if extra:
         row.update(extra)
     return row, use, ratio
@@ -193,6 +246,12 @@ class _Set:
         self.dist_mpc = dist_mpc
         self.size_arcmin = np.full(len(z), np.nan) if size_arcmin is None else size_arcmin
         self.non_thermal = np.zeros(len(z), bool)
+        #: band -> (catalogue selection, how its flux was estimated) where the measured
+        #: values are a flux-limited catalogue's (:func:`catalogue_selection`).
+        self.selection: dict = {}
+        #: band -> (column, nu_hz, flux, err): the nearest SPIRE band, measured for nearly
+        #: every galaxy (not flux-limited), for :func:`_spire_keys`.
+        self.spire: dict = {}
         self.meas, self.err, self.columns, self.nu_hz = meas, err, columns, nu_hz
 
     @property
@@ -253,11 +312,73 @@ def load_dustpedia(path) -> _Set:
         {f: df[c].to_numpy() for f, c in DUSTPEDIA_PLANCK.items()},
         err_of, dict(DUSTPEDIA_PLANCK), [int(f) * 1e9 for f in DUSTPEDIA_PLANCK], dist, size,
     )  # fmt: skip
+    for freq in DUSTPEDIA_PLANCK:
+        ref = SPIRE_REFERENCE[freq]
+        if {ref, f"{ref}_err"} <= set(df.columns) and np.isfinite(err_of[freq]).any():
+            spire, spire_err = (pd.to_numeric(df[c], errors="coerce").to_numpy(float)
+                                for c in (ref, f"{ref}_err"))  # fmt: skip
+            ds.spire[freq] = (ref, SPIRE_NU_HZ[ref], spire, spire_err)
+            try:
+                ds.selection[freq] = catalogue_selection(
+                    ds.meas[freq], err_of[freq], spire, spire_err, ref
+                )
+            except InputError:  # too few galaxies to tell: plain statistics only
+                pass
     if {"Planck_2100", "Planck_2100_err"} <= set(df.columns):
         s143, e143 = (pd.to_numeric(df[c], errors="coerce").to_numpy(float)
                       for c in ("Planck_2100", "Planck_2100_err"))  # fmt: skip
         ds.non_thermal = non_thermal_143(s143, e143, ds.meas["353"])
     return ds
+
+
+#: The DustPedia Planck fluxes are compact-source catalogue entries (a galaxy has a value
+#: only where the catalogue detected it); the Herschel SPIRE aperture fluxes exist for
+#: nearly every galaxy (negative values included): the catalogue's detection probability
+#: is measured against the nearest SPIRE band (350 um for 857 GHz, 500 um for 545 and
+#: 353 GHz), scaled to the Planck band by the median Planck / SPIRE ratio of the galaxies
+#: measured at S/N >= BRIGHT_SNR in both.
+SPIRE_REFERENCE = {"857": "SPIRE_350", "545": "SPIRE_500", "353": "SPIRE_500"}
+SPIRE_NU_HZ = {"SPIRE_350": sed.C_LIGHT / 350e-6, "SPIRE_500": sed.C_LIGHT / 500e-6}
+BRIGHT_SNR = 10.0
+
+
+def catalogue_selection(planck, planck_err, spire, spire_err, spire_name="SPIRE"):
+    """Detection probability of the Planck catalogue in one band, and how it was measured.
+
+    Parameters
+    ----------
+    planck, planck_err : array_like
+        The band's values (NaN: no catalogue entry) and errors (Jy).
+    spire, spire_err : array_like
+        A SPIRE band measured for (nearly) every galaxy (Jy).
+    spire_name : str
+        Its name, for the note.
+
+    Returns
+    -------
+    (Selection, dict)
+        The selection (:func:`catalog.censored.fit_selection` against
+        ``colour * spire``) and ``{"flux_from", "colour", "n_colour"}``.
+
+    Raises
+    ------
+    InputError
+        Fewer than ``censored.MIN_ENTRIES`` bright galaxies to set the colour, or too few
+        galaxies with / without an entry.
+    """
+    pl, pe, sp, se = (np.asarray(a, float) for a in (planck, planck_err, spire, spire_err))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bright = _detected(pl, pe) & (pl >= BRIGHT_SNR * pe) & _detected(sp, se) & (
+            sp >= BRIGHT_SNR * se)  # fmt: skip
+    if bright.sum() < censored.MIN_ENTRIES:
+        raise InputError(
+            f"catalogue selection: got {int(bright.sum())} galaxies bright in both the "
+            f"Planck band and {spire_name}; expected at least {censored.MIN_ENTRIES}"
+        )
+    colour = float(np.median(pl[bright] / sp[bright]))
+    sel = censored.fit_selection(colour * sp, np.isfinite(pl))
+    return sel, {"flux_from": f"{spire_name} x {colour:.3f}", "colour": colour,
+                 "n_colour": int(bright.sum())}  # fmt: skip
 
 
 #: Flattest dust spectrum allowed from 353 to 143 GHz: a beta = 1 greybody at 10 K (colder
@@ -323,8 +444,11 @@ def _paper_rows(ds: _Set, band: bool):
         if ds.name == "hatlas":
             extra["wavelength_um"] = 350
         row, use, _ = _row(ds.name, freq, pred, pred_band, meas, fitted, reasons, s25_limit,
-                           extra=extra)  # fmt: skip
+                           extra=extra, selection=ds.selection.get(freq))  # fmt: skip
         row.update(_iras_cc_keys(ds.fluxes, tc, lambda fit, nu=nu: fit.predict_jy(nu), meas))
+        if freq in ds.spire:
+            row.update(_spire_keys(gm.fit.predict_jy(ds.spire[freq][1]), ds.spire[freq], fitted,
+                                   s25_limit, np.isfinite(meas)))  # fmt: skip
         rows.append(row)
         title = f"Planck {freq} GHz" if ds.name == "dustpedia" else "SPIRE 350 um"
         plots.append((title, pred[use], meas[use], s25_limit[use]))
@@ -344,7 +468,7 @@ def validate_hatlas(path, *, band=True):
 
 
 # ------------------------------------------------------------------ the calibrated model
-def _calibrated_rows(ds: _Set, pred_sample, idx, evaluation: str):
+def _calibrated_rows(ds: _Set, pred_sample, idx, evaluation: str, pred_spire=None):
     """Rows of the calibrated model from its (held-out) predictions of ``ds``'s galaxies."""
     n = len(ds.z)
     v, e = ds.v, ds.e
@@ -365,11 +489,29 @@ def _calibrated_rows(ds: _Set, pred_sample, idx, evaluation: str):
         if ds.name == "hatlas":
             extra["wavelength_um"] = 350
         row, use, _ = _row(ds.name, freq, pred, None, ds.meas[freq], fitted, reasons, s25_limit,
-                           extra=extra)  # fmt: skip
+                           extra=extra, selection=ds.selection.get(freq))  # fmt: skip
+        if pred_spire is not None and freq in pred_spire:
+            ps = np.full(n, np.nan)
+            ps[idx] = pred_spire[freq]
+            row.update(_spire_keys(ps, ds.spire[freq], fitted, s25_limit,
+                                   np.isfinite(ds.meas[freq])))  # fmt: skip
         rows.append(row)
         title = f"Planck {freq} GHz" if ds.name == "dustpedia" else "SPIRE 350 um"
         plots.append((title, pred[use], ds.meas[freq][use], s25_limit[use]))
     return rows, plots
+
+
+def _cv_predict(cv, sample, nu_hz):
+    """Out-of-fold predictions at ``nu_hz`` (each galaxy by its fold's model, aperture term
+    included, as :func:`catalog.sed_calibrated.cross_validate` predicts its bands)."""
+    out = np.full(len(sample), np.nan)
+    size = np.where(np.isfinite(sample.size_arcmin), sample.size_arcmin, 0.0)
+    for j, p in enumerate(cv.params):
+        t = np.flatnonzero(cv.fold == j)
+        te = sample.subset(t)
+        out[t] = cal.predict_jy(p, [nu_hz], te.s60, te.s100, te.s25_limit, te.z,
+                                te.log_lum)[0] * np.exp(p.theta[11] * size[t])  # fmt: skip
+    return out
 
 
 def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fit=None):
@@ -384,8 +526,9 @@ def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fi
     fit = cal.fit_params if fit is None else fit
     sample, idx = dp.fit_sample()
     cv = cal.cross_validate(sample, k=k_folds, seed=seed, fit=fit)
+    spire = {f: _cv_predict(cv, sample, nu) for f, (_c, nu, _v, _e) in dp.spire.items()}
     d_rows, d_plots = _calibrated_rows(
-        dp, cv.pred_jy, idx, f"{k_folds}-fold cross-validation (seed {seed})"
+        dp, cv.pred_jy, idx, f"{k_folds}-fold cross-validation (seed {seed})", spire
     )
     full = fit(sample)
     hs, hidx = ha.fit_sample()

@@ -121,6 +121,7 @@ def _print_table(report: dict) -> None:
             f"{dropped or 'none'}",
             highlight=False,
         )
+    _print_unselected(rows)
     dec = report.get("decision")
     if dec is not None:
         checks = dec["checks"]
@@ -153,3 +154,31 @@ def _print_table(report: dict) -> None:
         out_console.print(f"{k}: {note}", highlight=False)
     for p in report.get("plots", []):
         out_console.print(f"plot: {p}", highlight=False)
+
+
+def _print_unselected(rows) -> None:
+    """Scores not conditioned on the measured flux, where the measured set is flux-limited."""
+    from planner.cli._common import out_console
+
+    def med(r, key):
+        v = r.get(key)
+        return "-" if v is None else f"{v:.2f}"
+
+    for r in rows:
+        if "median_ratio_cens" not in r and "median_ratio_spire" not in r:
+            continue
+        parts = []
+        for sub, label in (("s25_detected", "S25 det."), ("s25_upper_limit", "S25 limit")):
+            bits = []
+            if f"median_ratio_cens_{sub}" in r:
+                bits.append(f"censored {med(r, f'median_ratio_cens_{sub}')} "
+                            f"(n={r[f'n_cens_{sub}']}, {r[f'n_missing_{sub}']} without a value)")  # fmt: skip
+            if f"median_ratio_spire_{sub}" in r:
+                bits.append(f"{r['spire_column']} {med(r, f'median_ratio_spire_{sub}')} "
+                            f"(n={r[f'n_spire_{sub}']})")  # fmt: skip
+            parts.append(f"{label}: " + ", ".join(bits))
+        out_console.print(
+            f"{r['set']} {r['band']} GHz {r.get('model', 'paper')}, all galaxies: "
+            + "; ".join(parts),
+            highlight=False,
+        )

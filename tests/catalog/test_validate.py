@@ -532,3 +532,40 @@ def test_decide_a_single_lost_cell_keeps_the_2003_default(cal_lim):
     cal = _decision_row("calibrated", "hatlas", "857", (1.1, 0.9, 1.5), cal_lim)
     d = validate.decide([paper, cal])
     assert d["calibrated_wins"] is False and d["meets_targets"] is False
+
+
+# ------------------------------------------------------------------ flux-limited Planck values
+def test_flux_limited_planck_values_are_scored_censored_and_against_spire(tmp_path):
+    """Planck values only above a catalogue limit: the plain median is biased, the others not.
+
+    The 'measured' fluxes are the 2003 model (exact for these galaxies) times a log-normal
+    scatter of 0.4 shared by every band of a galaxy; SPIRE measures every galaxy, the
+    Planck catalogue only the brighter half (a sharp limit on the measured flux).
+    """
+    from catalog import validate
+
+    path = tmp_path / "dp.csv"
+    n = 400
+    df = _write_dustpedia(path, factor=1.0, n=n, seed=3)
+    g = np.random.default_rng(3)  # the galaxies _write_dustpedia drew (same seed, same order)
+    nw, tw, nc = 10 ** g.uniform(-2, 0, n), g.uniform(28, 70, n), 10 ** g.uniform(0, 2, n)
+    scatter = np.exp(0.4 * np.random.default_rng(7).standard_normal(n))
+    for col in ("Planck_350", "Planck_550", "Planck_850"):
+        v = df[col].to_numpy() / scatter
+        df[col] = np.where(v > np.nanmedian(v), v, np.nan)  # the brighter half is catalogued
+        df[f"{col}_err"] = 0.02 * v
+    # SPIRE: the same galaxies with the same scatter, every one measured
+    for name, um in (("SPIRE_350", 350e-6), ("SPIRE_500", 500e-6)):
+        df[name] = _two_comp(C / um, nw, tw, nc) / scatter
+        df[f"{name}_err"] = 0.02 * df[name]
+    df.to_csv(path, index=False)
+    rows, _, _ = validate.validate_dustpedia(path, band=False)
+    for r in rows:
+        assert r["n"] < r["n_cens"] == r["n_spire"]  # the catalogue misses some galaxies
+        # the catalogue keeps the galaxies that scattered up: predicted / measured low
+        assert r["median_ratio"] < 0.9
+        assert r["median_ratio_cens"] == pytest.approx(1.0, abs=0.1)
+        assert r["median_ratio_spire"] == pytest.approx(1.0, abs=0.1)
+        assert r["median_ratio_spire_with_value"] < r["median_ratio_spire_without_value"]
+        assert r["p84_cens"] / r["p16_cens"] == pytest.approx(np.exp(0.8), rel=0.2)
+        assert r["selection"]["flux_from"].startswith("SPIRE_")
