@@ -160,6 +160,28 @@ def test_real_data_structure_and_counts(real_report, shared_data):
     json.dumps(real_report)  # plain JSON types only
 
 
+def test_real_planck_values_are_a_flux_limited_catalogue(real_report, shared_data):
+    """DustPedia's Planck values: a completeness limit, and the galaxies kept are bright."""
+    dp = pd.read_csv(shared_data / "dustpedia_chrisfit" / "DustPedia_Combined_Photometry_2.2.csv")
+    rows = {r["band"]: r for r in real_report["sets"] if r["set"] == "dustpedia"}
+    # the catalogue's limit is lower where galaxies are fainter and Planck's noise lower
+    limits = [rows[b]["selection"]["threshold_jy"] for b in ("353", "545", "857")]
+    assert limits == sorted(limits) and 0.05 < limits[0] < limits[2] < 2.0
+    for band, col in (("857", "Planck_350"), ("545", "Planck_550"), ("353", "Planck_850")):
+        r = rows[band]
+        # entries with a value: the catalogue's own count, seen from the selection fit
+        assert r["selection"]["n_entries"] == int(
+            (np.isfinite(dp[col]) & np.isfinite(dp[r["spire_column"]])).sum()
+        )
+        for sub in ("s25_detected", "s25_upper_limit"):
+            assert r[f"n_cens_{sub}"] == r[f"n_{sub}"] + r[f"n_missing_{sub}"]
+            # SPIRE sees every galaxy: those with a Planck value are brighter than predicted
+            assert (r[f"median_ratio_spire_with_value_{sub}"]
+                    < r[f"median_ratio_spire_without_value_{sub}"])  # fmt: skip
+    # at 353 GHz most 25 um-limit galaxies have no value
+    assert rows["353"]["n_missing_s25_upper_limit"] > 5 * rows["353"]["n_s25_upper_limit"]
+
+
 def test_cli_validate_json_and_table(shared_data, tmp_path, capsys):
     plots = tmp_path / "plots"
     rc = main(["catalog", "validate", "--json", "--plot-dir", str(plots)])
