@@ -119,66 +119,78 @@ def _merge_touching(src, start, end, f_start, f_end):
 # --------------------------------------------------------------------------------------
 # runs: ecliptic closed form
 # --------------------------------------------------------------------------------------
-def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
+def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None, lon_rad=None):
     """Runs of the closed form, end rings checked; with the root ring of each when asked.
 
-    Returns ``(src, first, last, f_first, f_last, x_root)``, sorted by source then ring,
-    not merged.  ``x_root`` (fractional ring where ``f = cos(target)`` on the run's arc) is
-    NaN where ``f`` is not monotone over the arc (the source's ``cos(beta)`` within the
-    band, or the arc reaching the far side of the spin axis) or when not asked for.
+    Returns ``(src, first, last, f_first, f_last, x_root, qx, qy)``, sorted by source then
+    ring, not merged: ``qx, qy`` are the source's ``x, y`` per run.  ``x_root`` (fractional
+    ring where ``f = cos(target)`` on the run's arc) is NaN where ``f`` is not monotone over
+    the arc (the source's ``cos(beta)`` within the band, or the arc reaching the far side of
+    the spin axis) or when not asked for.  ``lon_rad`` (the sources' longitudes, the angle
+    of ``P``'s ``x, y`` to rounding) saves an ``arctan2``; it only places the arcs.
     """
     K = len(Z)
     px, py = P[:, 0], P[:, 1]
     cb = np.sqrt(px * px + py * py)  # (np.hypot is ~10x slower; no overflow to guard here)
     idx = np.flatnonzero(cb >= c_lo - 1e-9)
     if len(idx) < len(P):
-        cb = cb[idx]
+        cb = np.take(cb, idx)
         px, py = np.take(px, idx), np.take(py, idx)
     else:
         px, py = px.copy(), py.copy()  # contiguous: gathered once per run below
-    lam = np.arctan2(py, px)
+    if lon_rad is None:
+        lam = np.arctan2(py, px)
+    else:
+        lam = np.take(np.asarray(lon_rad, dtype=np.float64), idx)
     with np.errstate(divide="ignore", invalid="ignore"):
         a_out = np.arccos(np.clip(c_lo / cb, -1.0, 1.0))  # f >= c_lo  <=>  |dlam| <= a_out
         a_in = np.arccos(np.clip(c_hi / cb, -1.0, 1.0))  # f <= c_hi  <=>  |dlam| >= a_in
     zero = cb <= 0
     if zero.any():
         a_out[zero], a_in[zero] = np.pi, 0.0
-    two_pi = 2.0 * np.pi
-    # longitude offset at ring 0, in [0, 2 pi) (lam is in [-pi, pi]; np.mod is slow)
-    phi0 = float(np.mod(lon0_rad, two_pi)) - lam
-    phi0 += two_pi * (phi0 < 0)
-    phi0 -= two_pi * (phi0 >= two_pi)
-    span = dlon_rad * (K - 1)
-    d_min, d_max = min(0.0, span), two_pi + max(0.0, span)
-    m = np.arange(np.ceil((d_min - np.pi) / two_pi), np.floor((d_max + np.pi) / two_pi) + 1)
-    nm = len(m)
-    inv = 1.0 / dlon_rad
-    # ring-index coordinates: x = (offset - phi0) / dlon; one revolution is 2 pi / dlon
-    rev = (two_pi * inv) * m
-    u0 = -phi0 * inv
-    # slots per source: nm revolutions x the two arcs [-a_out, -a_in], [a_in, a_out]
-    lo = np.empty((len(idx), nm, 2))
-    hi = np.empty((len(idx), nm, 2))
-    base = u0[:, None] + rev[None, :]
+    # Ring-index coordinates: the spin axis passes the source's longitude at the rings
+    # u + m R (any integer m, R rings per revolution), and the band is the two arcs
+    # u + m R -/+ [a_in, a_out] / |dlon| around each (f depends on |dlam| alone, so the
+    # direction of the drift does not matter).  Arc j = 2 m + side (side 0 before the
+    # passage of the longitude, 1 after) is in ring order.
+    step = abs(dlon_rad)
+    inv = 1.0 / step
+    R = 2.0 * np.pi * inv
+    u = (lam - lon0_rad) * (1.0 / dlon_rad)
+    eps = _EDGE_EPS_RAD * inv
     ao, ai = a_out * inv, a_in * inv
-    np.subtract(base, ao[:, None], out=lo[:, :, 0])
-    np.subtract(base, ai[:, None], out=hi[:, :, 0])
-    np.add(base, ai[:, None], out=lo[:, :, 1])
-    np.add(base, ao[:, None], out=hi[:, :, 1])
-    lo = lo.reshape(len(idx), -1)
-    hi = hi.reshape(len(idx), -1)
-    if dlon_rad < 0:  # longitude decreasing: the last arc comes first, edges swap
-        lo, hi = hi[:, ::-1], lo[:, ::-1]
-    eps = _EDGE_EPS_RAD / abs(dlon_rad)
-    k0 = np.ceil(lo - eps)
+    # per source the arcs that can hold a ring of [0, K - 1]: from the first whose end
+    # reaches ring 0 to the last whose start is before ring K - 1 (a superset: an arc
+    # without a ring is dropped below)
+    m_lo = np.ceil((-ao - eps - u) * (1.0 / R) - 1e-9)
+    j_lo = 2.0 * m_lo + (u + m_lo * R - ai + eps < -1e-6)
+    m_hi = np.floor((K - 1.0 + ao + eps - u) * (1.0 / R) + 1e-9)
+    j_hi = 2.0 * m_hi + (u + m_hi * R + ai - eps <= K - 1.0 + 1e-6)
+    count = np.maximum(j_hi - j_lo, -1.0).astype(np.int64) + 1
+    row = np.repeat(np.arange(len(idx)), count)
+    start = np.cumsum(count) - count
+    j = np.arange(len(row)) - np.repeat(start - j_lo.astype(np.int64), count)
+    side = j & 1
+    centre = np.take(u, row) + (j >> 1) * R
+    q = 2 * row + side
+    # arc edges (eps beyond the closed form's, whose rounding they cover), per source and side
+    lo_off = np.empty((len(idx), 2))
+    hi_off = np.empty((len(idx), 2))
+    np.subtract(-ao, eps, out=lo_off[:, 0])
+    np.subtract(ai, eps, out=lo_off[:, 1])
+    np.add(-ai, eps, out=hi_off[:, 0])
+    np.add(ao, eps, out=hi_off[:, 1])
+    k0 = np.ceil(centre + np.take(lo_off.ravel(), q))
     np.maximum(k0, 0.0, out=k0)
-    k1 = np.floor(hi + eps)
+    k1 = np.floor(centre + np.take(hi_off.ravel(), q))
     np.minimum(k1, K - 1.0, out=k1)
-    flat = np.flatnonzero(k0 <= k1)
-    row = flat // lo.shape[1]
+    ok = k0 <= k1
+    if not ok.all():
+        sel = np.flatnonzero(ok)
+        row, side, centre, k0, k1 = (np.take(x, sel) for x in (row, side, centre, k0, k1))
     src = np.take(idx, row)
-    k0 = np.take(k0, flat).astype(np.int64)
-    k1 = np.take(k1, flat).astype(np.int64)
+    k0 = k0.astype(np.int64)
+    k1 = k1.astype(np.int64)
     # The closed form is good to far better than a ring; the end rings decide.  The spin
     # axis has no z component, so p . z is a two-term sum (the same floats as einsum).
     zx, zy = Z[:, 0], Z[:, 1]
@@ -191,20 +203,12 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None):
     k1 -= out1
     x_root = None
     if target_rad is not None:
-        c0 = np.cos(target_rad)
         with np.errstate(invalid="ignore"):
-            a_c = np.arccos(c0 / cb) * inv
+            a_c = np.arccos(np.cos(target_rad) / cb) * inv
         # f is monotone along an arc unless the arc reaches offset 0 or pi
         mono = (a_in > 1e-6) & (a_out < np.pi - 1e-6)
         a_c[~mono] = np.nan
-        # the root of slot s: the arc's side (sign) and revolution
-        slot = flat - row * lo.shape[1]
-        arc = slot & 1
-        if dlon_rad < 0:
-            arc = 1 - arc
-            slot = lo.shape[1] - 1 - slot
-        x_root = np.take(u0, row) + np.take(rev, slot >> 1)
-        x_root += (2.0 * arc - 1.0) * np.take(a_c, row)
+        x_root = centre + (2 * side - 1) * np.take(a_c, row)
     keep = k0 <= k1
     if not keep.all():
         src, k0, k1, f0, f1 = src[keep], k0[keep], k1[keep], f0[keep], f1[keep]
@@ -229,7 +233,26 @@ def ecliptic_runs(P, Z, lon0_rad: float, dlon_rad: float, c_lo: float, c_hi: flo
     return _merge_touching(src, k0, k1, f0, f1)
 
 
-def ecliptic_passages(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad):
+def _pair_order_bounds(c_lo, c_hi):
+    """``(rho, tau, gmin)``: when ``|f - cos(target)|`` alone orders ``|D|`` of two rings.
+
+    Between ``f`` and ``c0 = cos(target)`` (both in the band) the mean-value theorem gives
+    ``|D| = |f - c0| / sqrt(1 - xi^2)`` with ``xi`` in the band, so ``|D|`` lies within
+    ``[|g| / s_max, |g| / s_min]`` (``g = f - c0``, ``s`` = ``sqrt(1 - xi^2)`` over the band).
+    Two rings with ``|g_a| rho + tau < |g_b|`` (``rho = s_max / s_min``) then have
+    ``|D_a| < |D_b|`` by more than the rounding of ``D`` (a few 1e-16 rad; ``tau``), and
+    ``|g| > gmin`` fixes the sign of ``D``.
+    """
+    lo, hi = c_lo - 1e-9, c_hi + 1e-9
+    big = max(lo * lo, hi * hi)
+    small = 0.0 if lo <= 0.0 <= hi else min(lo * lo, hi * hi)
+    s_min = np.sqrt(max(1.0 - big, 0.0))
+    s_max = np.sqrt(max(1.0 - small, 0.0))
+    rho = s_max / s_min * (1.0 + 1e-12) if s_min > 0 else np.inf
+    return rho, 1e-14, 1e-14
+
+
+def ecliptic_passages(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad, lon_rad=None):
     """Passages of the ecliptic spin axis, with the pair of rings of each.
 
     Returns ``(src, first, last, best, d_best, ring2, bracketed)`` sorted by source then
@@ -237,13 +260,15 @@ def ecliptic_passages(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad):
     pair of :func:`pair_rings`.  Along an arc where ``f`` is monotone, the closed-form root
     of ``f = cos(target)`` lies between two rings; when both are in the run and ``D``
     changes sign between them, one of them is the best ring (``|D|`` grows away from the
-    root by far more than the rounding of ``D``) and the other completes the pair.  Every
-    other run (grazing, merged, clipped by the mission, ``D = 0`` exactly) goes the
-    general way.
+    root by far more than the rounding of ``D``) and the other completes the pair.  Which
+    one, and the sign change, follow from ``f`` alone wherever the bounds of
+    :func:`_pair_order_bounds` make them certain (all but a few passages in 1e4), so ``D``
+    is evaluated once per passage, at its best ring.  Every other run (grazing, merged,
+    clipped by the mission, ``D = 0`` exactly) goes the general way.  ``lon_rad``: see
+    :func:`_ecliptic_candidates` (speed only).
     """
-    K = len(Z)
     src, k0, k1, f0, f1, x_root, qx, qy = _ecliptic_candidates(
-        P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad
+        P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad, lon_rad
     )
     n = len(src)
     if n == 0:
@@ -251,23 +276,40 @@ def ecliptic_passages(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad):
         return e, e, e, e, np.zeros(0), e, np.zeros(0, bool)
     with np.errstate(invalid="ignore"):
         w = np.floor(x_root)
-    fast = np.isfinite(w)
-    w = np.where(fast, w, 0.0).astype(np.int64)
-    fast &= (w >= k0) & (w < k1)
-    w = np.where(fast, w, k0)
+        fast = (w >= k0) & (w < k1)  # False where x_root is NaN
+        w = np.where(fast, w, k0).astype(np.int64)
     # runs of one source that touch (the two arcs of a grazing source) merge below
     if n > 1:
         t = (src[1:] == src[:-1]) & (k0[1:] <= k1[:-1] + 1)
         fast[1:] &= ~t
         fast[:-1] &= ~t
-    w1 = np.minimum(w + 1, K - 1)
     zx, zy = Z[:, 0], Z[:, 1]
-    d0 = np.arccos(np.clip(qx * np.take(zx, w) + qy * np.take(zy, w), -1.0, 1.0)) - target_rad
-    d1 = np.arccos(np.clip(qx * np.take(zx, w1) + qy * np.take(zy, w1), -1.0, 1.0)) - target_rad
-    fast &= d0 * d1 < 0
-    second = np.abs(d1) < np.abs(d0)
+    w1 = w + 1  # inside the run where fast; clipped in the gathers elsewhere
+    f_w = qx * np.take(zx, w) + qy * np.take(zy, w)
+    f_w1 = qx * np.take(zx, w1, mode="clip") + qy * np.take(zy, w1, mode="clip")
+    c0 = np.cos(target_rad)
+    rho, tau, gmin = _pair_order_bounds(c_lo, c_hi)
+    g0 = f_w - c0
+    g1 = f_w1 - c0
+    # a sign change of D is one of f - c0 where the order is certain (|g| > gmin)
+    change = g0 * g1 < 0
+    np.abs(g0, out=g0)
+    np.abs(g1, out=g1)
+    second = g1 < g0
+    lo = np.minimum(g0, g1)
+    unsure = (lo * rho + tau >= np.maximum(g0, g1)) | (lo <= gmin)
+    fast &= change | unsure
+    f_best = np.where(second, f_w1, f_w)
+    with np.errstate(invalid="ignore"):  # (rows that are not fast are redone below)
+        d_best = np.arccos(f_best) - target_rad
+    u = np.flatnonzero(unsure & fast)
+    if len(u):  # the order of |D| too close to call from f: D at both rings
+        d0 = np.arccos(np.clip(f_w[u], -1.0, 1.0)) - target_rad
+        d1 = np.arccos(np.clip(f_w1[u], -1.0, 1.0)) - target_rad
+        fast[u] = d0 * d1 < 0
+        second[u] = np.abs(d1) < np.abs(d0)
+        d_best[u] = np.where(second[u], d1, d0)
     best = w + second
-    d_best = np.where(second, d1, d0)
     ring2 = w + ~second
     if fast.all():
         return src, k0, k1, best, d_best, ring2, fast
