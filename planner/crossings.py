@@ -256,12 +256,23 @@ def find_passages(
 
 
 def find_passages_and_pairs(
-    P, Z, target_rad, reach_rad, *, strategy=None, coarse_rings=None, progress=None, task=None
+    P,
+    Z,
+    target_rad,
+    reach_rad,
+    *,
+    strategy=None,
+    coarse_rings=None,
+    progress=None,
+    task=None,
+    lon_rad=None,
 ):
     """:func:`find_passages` plus the pair of rings of each passage.
 
     Returns ``(src, ring, d, n_rings, ring2, bracketed)``; ``ring2`` and ``bracketed`` are
-    :func:`planner.passages.pair_rings` (the search has most of them at hand).
+    :func:`planner.passages.pair_rings` (the search has most of them at hand).  ``lon_rad``
+    (optional) holds the ecliptic longitudes ``P`` was made from: the closed form of the
+    ecliptic spin axis then skips an ``arctan2`` per source (speed only).
     """
     c_lo, c_hi = passages.band(target_rad, reach_rad)
     if len(P) == 0:
@@ -274,7 +285,14 @@ def find_passages_and_pairs(
         parts = []
         for s0 in range(0, len(P), ECLIPTIC_CHUNK):
             part = passages.ecliptic_passages(
-                P[s0 : s0 + ECLIPTIC_CHUNK], Z, motion[0], motion[1], c_lo, c_hi, target_rad
+                P[s0 : s0 + ECLIPTIC_CHUNK],
+                Z,
+                motion[0],
+                motion[1],
+                c_lo,
+                c_hi,
+                target_rad,
+                None if lon_rad is None else lon_rad[s0 : s0 + ECLIPTIC_CHUNK],
             )
             parts.append((part[0] + s0, *part[1:]))
             if progress is not None:
@@ -321,17 +339,38 @@ def mission_rings(t_days, Z) -> dict:
     return rings
 
 
-def passage_columns(
-    P, rows, Z, target, reach, strategy, coarse_rings, rings, yc, progress=None, task=None
+#: The passage columns of the table (:func:`passage_columns`) and their types.
+PASSAGE_COLUMNS = {
+    "source_index": np.int64,
+    "ring": np.int64,
+    "ring2": np.int64,
+    "time_days": np.float64,
+    "week": np.int64,
+    "phase_deg": np.float64,
+    "cross_scan_arcmin": np.float64,
+    "row_offset_arcmin": np.float64,
+    "step_arcmin": np.float64,
+    "passage_rings": np.int64,
+    "bracketed": np.bool_,
+}
+
+
+def chunk_passages(
+    P,
+    rows,
+    Z,
+    target,
+    reach,
+    strategy,
+    coarse_rings,
+    progress=None,
+    task=None,
+    lon_rad=None,
 ):
-    """Output columns of the passages of the catalogue rows ``rows`` (no catalogue column).
+    """``(source, ring, d, n_rings, ring2, bracketed)`` of the catalogue rows ``rows``.
 
-    ``P`` holds the unit vectors of the sources, ``rows`` the ones to search, ``target``
-    and ``reach`` the row geometry in radians (``alpha + Yc`` and the reach), ``yc`` the
-    row centre; the sweep calls it directly to skip the catalogue columns.
-
-    ``rings`` holds per-ring arrays (time, week) and per ring pair (phase frame, step):
-    gathered here, so each column is made once, chunk by chunk, while it is in cache.
+    :func:`find_passages_and_pairs` on those rows, ``source`` mapped back to the catalogue
+    rows; the first half of :func:`passage_columns`.
     """
     src, k_b, d_b, n_rings, k2, bracketed = find_passages_and_pairs(
         np.take(P, rows, axis=0),
@@ -342,32 +381,83 @@ def passage_columns(
         coarse_rings=coarse_rings,
         progress=progress,
         task=task,
+        lon_rad=None if lon_rad is None else np.take(lon_rad, rows),
     )
-    s_b = np.take(rows, src)
+    return np.take(rows, src), k_b, d_b, n_rings, k2, bracketed
+
+
+def columns_of_passages(P, found, rings, yc, out=None):
+    """The :data:`PASSAGE_COLUMNS` of the passages ``found`` (:func:`chunk_passages`).
+
+    ``out`` (optional) holds one array per column, of the passages' length, to write into
+    (a slice of the whole table's columns: no concatenation afterwards); otherwise the
+    columns are new arrays.
+    """
+    s_b, k_b, d_b, n_rings, k2, bracketed = found
+    direct = {
+        "source_index": s_b,
+        "ring": k_b,
+        "ring2": k2,
+        "passage_rings": n_rings,
+        "bracketed": bracketed,
+    }
+    if out is None:
+        out = {c: np.asarray(x, dtype=PASSAGE_COLUMNS[c]) for c, x in direct.items()}
+        out.update({c: np.empty(len(s_b), t) for c, t in PASSAGE_COLUMNS.items() if c not in out})
+    else:
+        for c, x in direct.items():
+            out[c][...] = x
     ka = np.minimum(k_b, k2)
+    # (gathers into a given array: mode="clip" writes it unbuffered; every index is valid)
     # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
+    Ps = np.take(P, s_b, axis=0)
     if "nz" in rings:  # spin axes in the ecliptic: n along the pole, e1 in the ecliptic
-        Ps = np.take(P, s_b, axis=0)
         pn = Ps[:, 2] * np.take(rings["nz"], ka)
         pe = Ps[:, 0] * np.take(rings["e1x"], ka) + Ps[:, 1] * np.take(rings["e1y"], ka)
     else:
-        Ps = np.take(P, s_b, axis=0)
         pn = np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))
         pe = np.einsum("ij,ij->i", Ps, np.take(rings["e1"], ka, axis=0))
-    psi = np.arctan2(np.abs(pn), np.abs(pe))
-    return {
-        "source_index": s_b.astype(np.int64, copy=False),
-        "ring": k_b.astype(np.int64, copy=False),
-        "ring2": k2.astype(np.int64, copy=False),
-        "time_days": np.take(rings["time_days"], k_b),
-        "week": np.take(rings["week"], k_b),
-        "phase_deg": np.rad2deg(psi),
-        "cross_scan_arcmin": (d_b + yc) / ARCMIN,
-        "row_offset_arcmin": d_b / ARCMIN,
-        "step_arcmin": np.take(rings["step_arcmin"], ka),
-        "passage_rings": n_rings.astype(np.int64, copy=False),
-        "bracketed": bracketed,
-    }
+    psi = out["phase_deg"]
+    np.arctan2(np.abs(pn, out=pn), np.abs(pe, out=pe), out=psi)
+    np.rad2deg(psi, out=psi)
+    np.take(rings["time_days"], k_b, out=out["time_days"], mode="clip")
+    np.take(rings["week"], k_b, out=out["week"], mode="clip")
+    np.take(rings["step_arcmin"], ka, out=out["step_arcmin"], mode="clip")
+    np.divide(np.add(d_b, yc, out=out["cross_scan_arcmin"]), ARCMIN, out=out["cross_scan_arcmin"])
+    np.divide(d_b, ARCMIN, out=out["row_offset_arcmin"])
+    return out
+
+
+def passage_columns(
+    P,
+    rows,
+    Z,
+    target,
+    reach,
+    strategy,
+    coarse_rings,
+    rings,
+    yc,
+    progress=None,
+    task=None,
+    lon_rad=None,
+):
+    """Output columns of the passages of the catalogue rows ``rows`` (no catalogue column).
+
+    ``P`` holds the unit vectors of the sources, ``rows`` the ones to search, ``target``
+    and ``reach`` the row geometry in radians (``alpha + Yc`` and the reach), ``yc`` the
+    row centre; the sweep calls it directly to skip the catalogue columns.
+
+    ``rings`` holds per-ring arrays (time, week) and per ring pair (phase frame, step):
+    gathered here, so each column is made once, chunk by chunk, while it is in cache.
+    ``lon_rad`` (optional): the longitudes ``P`` was made from (see
+    :func:`find_passages_and_pairs`).  :func:`chunk_passages` then
+    :func:`columns_of_passages`.
+    """
+    found = chunk_passages(
+        P, rows, Z, target, reach, strategy, coarse_rings, progress, task, lon_rad
+    )
+    return columns_of_passages(P, found, rings, yc)
 
 
 def compute_crossings(
@@ -441,7 +531,8 @@ def compute_crossings(
             f"{catalog_df.attrs.get('path', 'catalogue')}: row {row + 1}: non-finite position; "
             "expected finite ra_deg/dec_deg"
         )
-    P = scanning.lonlat_to_vec(np.deg2rad(lon), np.deg2rad(lat))
+    lon_rad = np.deg2rad(lon)
+    P = scanning.lonlat_to_vec(lon_rad, np.deg2rad(lat))
     alpha = np.deg2rad(float(instrument.boresight_deg))
     yc, reach = row_geometry_rad(instrument, reach_arcmin)
     task = None
@@ -458,8 +549,10 @@ def compute_crossings(
     # length: every work array stays small, so the cost per passage does not grow with
     # the catalogue or the mission.
     chunk = max(4096, int(SOURCES_PER_CHUNK_YEAR * scanning.MISSION_DAYS / float(mission_days)))
-    parts = [
-        passage_columns(
+    # First the passages of every chunk (small arrays), then the table's columns, each
+    # chunk's written straight into its slice of them (no concatenation of columns).
+    found = [
+        chunk_passages(
             P,
             usable[c0 : c0 + chunk],
             Z,
@@ -467,24 +560,20 @@ def compute_crossings(
             reach,
             strategy,
             coarse_rings,
-            rings,
-            yc,
             progress,
             task,
+            lon_rad,
         )
         for c0 in range(0, len(usable), chunk)
     ]
-    if not parts:
-        parts = [
-            passage_columns(
-                P, usable[:0], Z, alpha + yc, reach, strategy, coarse_rings, rings, yc, None, None
-            )
-        ]
-    cols = {
-        c: (parts[0][c] if len(parts) == 1 else np.concatenate([x[c] for x in parts]))
-        for c in parts[0]
-    }
-    del parts
+    n_passages = sum(len(f[0]) for f in found)
+    cols = {c: np.empty(n_passages, t) for c, t in PASSAGE_COLUMNS.items()}
+    at = 0
+    while found:
+        f = found.pop(0)
+        n = len(f[0])
+        columns_of_passages(P, f, rings, yc, out={c: x[at : at + n] for c, x in cols.items()})
+        at += n
     s_b = cols["source_index"]
     # the catalogue's columns, gathered once for all passages
     cols["name"] = _take_column(catalog_df["name"], s_b)

@@ -138,10 +138,9 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None, 
         px, py = np.take(px, idx), np.take(py, idx)
     else:
         px, py = px.copy(), py.copy()  # contiguous: gathered once per run below
-    if lon_rad is None:
+    lam = None if lon_rad is None else np.take(np.asarray(lon_rad, dtype=np.float64), idx)
+    if lam is None or not (np.abs(lam) <= 4.0 * np.pi).all():  # (far turns lose digits)
         lam = np.arctan2(py, px)
-    else:
-        lam = np.take(np.asarray(lon_rad, dtype=np.float64), idx)
     with np.errstate(divide="ignore", invalid="ignore"):
         a_out = np.arccos(np.clip(c_lo / cb, -1.0, 1.0))  # f >= c_lo  <=>  |dlam| <= a_out
         a_in = np.arccos(np.clip(c_hi / cb, -1.0, 1.0))  # f <= c_hi  <=>  |dlam| >= a_in

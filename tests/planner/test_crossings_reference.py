@@ -51,6 +51,7 @@ def _sky(n, seed, lat_lo=-90.0, lat_hi=90.0):
 
 def _ring_scan_with_pairs(P, Z, target_rad, reach_rad, **kw):
     # the pair straight from its definition, from the neighbours' D
+    kw.pop("lon_rad", None)  # the closed form's hint (speed only): no use to a ring scan
     src, ring, d, n_rings = find_passages_by_ring_scan(P, Z, target_rad, reach_rad, **kw)
     K = len(Z)
     nb = []
