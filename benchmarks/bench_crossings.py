@@ -14,14 +14,22 @@ on a shared, loaded machine even when the absolute times do not:
 - **analytic**: the two passage times per source of the ecliptic strategy, vectorised
   numpy (``lambda = lambda_p +- arccos(cos(target) / cos(beta))``), best of 5 runs.  It is
   the floor: no ring is looked at, no table is built.
-- **brute force**: every source x every hourly ring, one matrix product per chunk of
-  sources, the band test and the runs counted.  It is timed on ``--brute-sources``
-  sources and scaled linearly to the full catalogue (the cost is exactly linear in
-  sources: one chunk after the other); its passage count is checked against pointcal's on
-  the same sources.
+- **brute force** (the stronger reference): every source x every hourly ring, one BLAS
+  matrix product per chunk of 256 sources, ``p . z`` tested against the cosine band
+  ``[cos(target + reach), cos(target - reach)]`` and the runs counted.  It is timed on
+  ``--brute-sources`` sources and scaled linearly to the full catalogue (the cost is
+  exactly linear in sources: one chunk after the other); its passage count is checked
+  against pointcal's on the same sources.
+- **brute force, angle test** (the literal reading of the scan the targets were first
+  measured against: "every source x every hourly ring, numpy"): the same products, then
+  the angle ``arccos(p . z)`` of every source-ring pair compared with ``target +- reach``,
+  chunks of 256 sources; timed on ``--angle-sources`` sources and scaled the same way,
+  passage count checked the same way.  One ``arccos`` per source-ring pair makes it
+  several times slower than the cosine test above, so it is the weaker reference: both
+  ratios are printed, each labelled.
 
 Targets (2 cores): 245,889 sources, ecliptic, one year within 10x of analytic and >= 100x
-faster than brute force; sinusoidal within 2x of ecliptic; four years <= 4.4x one year;
+faster than brute force (both brute-force references are reported); sinusoidal within 2x of ecliptic; four years <= 4.4x one year;
 1,000,000 sources <= 4.4x the 245,889 time.  The load average (``uptime``) is printed at
 the start and the end.
 """
@@ -115,11 +123,35 @@ def brute_force_passages(P, Z, c_lo, c_hi, chunk=256):
     return n_pass
 
 
+def brute_force_angle_passages(P, Z, target_rad, reach_rad, chunk=256):
+    """Passages by the angle of every source-ring pair: ``|arccos(p . z) - target| <= reach``.
+
+    The literal ring-by-ring scan: the same products as :func:`brute_force_passages`, then
+    one ``arccos`` per source and ring (in place, chunk by chunk) instead of the cosine band.
+    """
+    n_pass = 0
+    for s0 in range(0, len(P), chunk):
+        f = P[s0 : s0 + chunk] @ Z.T
+        np.clip(f, -1.0, 1.0, out=f)
+        np.arccos(f, out=f)
+        f -= target_rad
+        np.abs(f, out=f)
+        inside = f <= reach_rad
+        n_pass += int(np.count_nonzero(inside[:, 1:] & ~inside[:, :-1]) + inside[:, 0].sum())
+    return n_pass
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sources", type=int, default=245_889)
     ap.add_argument("--large", type=int, default=1_000_000, help="the scaling catalogue")
     ap.add_argument("--brute-sources", type=int, default=30_000)
+    ap.add_argument(
+        "--angle-sources",
+        type=int,
+        default=5_000,
+        help="sample of the angle-test brute force (one arccos per source and ring)",
+    )
     ap.add_argument("--repeat", type=int, default=5, help="best of (as the analytic figure)")
     ap.add_argument("--quick", action="store_true", help="10,000-source brute-force sample")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
@@ -133,6 +165,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.brute_sources = 10_000
+        args.angle_sources = 2_000
     fig = {
         "machine": f"{platform.platform()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         "load_start": load_average(),
@@ -161,15 +194,16 @@ def main(argv=None) -> int:
 
     def record(key, seconds, passages, note=""):
         rows[key] = {"seconds": round(seconds, 4), "passages": passages}
-        print(f"{key:<44s} {seconds:8.3f} s  {passages:>9,} passages {note}", flush=True)
+        print(f"{key:<50s} {seconds:8.3f} s  {passages:>9,} passages {note}", flush=True)
 
-    # 1. ecliptic one year: pointcal, kernel, analytic, brute force
+    # 1. ecliptic one year: pointcal, kernel, analytic, both brute forces
     nb = min(args.brute_sources, len(P))
 
-    def count(x):  # passages, and those of the brute-force sample's sources
-        return len(x), int(np.count_nonzero(x["source_index"].to_numpy() < nb))
+    def count(x):  # passages, those of the brute-force sample's sources, and the sources
+        s = x["source_index"].to_numpy()
+        return len(x), int(np.count_nonzero(s < nb)), s[s < nb].copy()
 
-    t, (n_x, n_pc_sub) = best_of(
+    t, (n_x, n_pc_sub, src_pc) = best_of(
         lambda: crossing_step(cat, ecl, YEAR), args.repeat, args.clock, count
     )
     record("pointcal ecliptic 1 yr", t, n_x)
@@ -181,13 +215,24 @@ def main(argv=None) -> int:
     t_b, n_b = best_of(lambda: brute_force_passages(P[:nb], Z, c_lo, c_hi), 1, args.clock)
     t_bf = t_b * len(P) / nb
     record(
-        "brute force ecliptic 1 yr (scaled)",
+        "brute force, cosine band, ecliptic 1 yr (scaled)",
         t_bf,
         round(n_b * len(P) / nb),
         f"(timed on {nb:,} sources: {t_b:.2f} s, {n_b:,} passages; pointcal {n_pc_sub:,})",
     )
     fig["brute_force_sample"] = {"sources": nb, "seconds": round(t_b, 3), "passages": n_b}
     fig["brute_force_agrees"] = n_b == n_pc_sub
+    na = min(args.angle_sources, nb)
+    n_pc_ang = int(np.count_nonzero(src_pc < na))
+    t_a, n_a = best_of(lambda: brute_force_angle_passages(P[:na], Z, target, reach), 1, args.clock)
+    record(
+        "brute force, angle test, ecliptic 1 yr (scaled)",
+        t_a * len(P) / na,
+        round(n_a * len(P) / na),
+        f"(timed on {na:,} sources: {t_a:.2f} s, {n_a:,} passages; pointcal {n_pc_ang:,})",
+    )
+    fig["brute_force_angle_sample"] = {"sources": na, "seconds": round(t_a, 3), "passages": n_a}
+    fig["brute_force_angle_agrees"] = n_a == n_pc_ang
 
     # 2. sinusoidal one year
     t, n_x = best_of(lambda: crossing_step(cat, sin, YEAR), args.repeat, args.clock, len)
@@ -219,7 +264,13 @@ def main(argv=None) -> int:
     ratios = {
         "ecliptic / analytic (target <= 10)": s["pointcal ecliptic 1 yr"]
         / s["analytic ecliptic 1 yr"],
-        "brute force / ecliptic (target >= 100)": s["brute force ecliptic 1 yr (scaled)"]
+        "brute force (cosine band) / ecliptic (target >= 100)": s[
+            "brute force, cosine band, ecliptic 1 yr (scaled)"
+        ]
+        / s["pointcal ecliptic 1 yr"],
+        "brute force (angle test) / ecliptic (target >= 100)": s[
+            "brute force, angle test, ecliptic 1 yr (scaled)"
+        ]
         / s["pointcal ecliptic 1 yr"],
         "sinusoidal / ecliptic (target <= 2)": s["pointcal sinusoidal(10, 4, 0) 1 yr"]
         / s["pointcal ecliptic 1 yr"],
@@ -236,7 +287,7 @@ def main(argv=None) -> int:
     }
     print("\nratios:")
     for k, v in ratios.items():
-        print(f"  {k:<58s} {v:8.2f}")
+        print(f"  {k:<62s} {v:8.2f}")
     fig["rows"] = rows
     fig["ratios"] = {k: round(v, 3) for k, v in ratios.items()}
     fig["load_end"] = load_average()
