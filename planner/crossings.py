@@ -336,6 +336,8 @@ def mission_rings(t_days, Z) -> dict:
     if not (n_pair[:, :2].any() or e1_pair[:, 2].any()):
         # the other terms of the dot products are exact zeros: the same floats, fewer gathers
         rings.update(nz=n_pair[:, 2].copy(), e1x=e1_pair[:, 0].copy(), e1y=e1_pair[:, 1].copy())
+        # n is the pole itself (+-1 exactly): |p . n| is |p_z|, no gather
+        rings["n_is_pole"] = bool(np.all(np.abs(rings["nz"]) == 1.0))
     return rings
 
 
@@ -412,7 +414,7 @@ def columns_of_passages(P, found, rings, yc, out=None):
     # psi = atan2(|p . n|, |p . e1|): the phase folded to 0..90 deg
     Ps = np.take(P, s_b, axis=0)
     if "nz" in rings:  # spin axes in the ecliptic: n along the pole, e1 in the ecliptic
-        pn = Ps[:, 2] * np.take(rings["nz"], ka)
+        pn = Ps[:, 2].copy() if rings["n_is_pole"] else Ps[:, 2] * np.take(rings["nz"], ka)
         pe = Ps[:, 0] * np.take(rings["e1x"], ka) + Ps[:, 1] * np.take(rings["e1y"], ka)
     else:
         pn = np.einsum("ij,ij->i", Ps, np.take(rings["n"], ka, axis=0))

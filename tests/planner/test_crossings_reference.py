@@ -289,3 +289,43 @@ def test_ecliptic_shortcut_equals_the_general_runs_best_rings_and_pairs(strat):
     # both kinds of passage are in the sample: merged grazing runs and cut ones
     assert (last - first + 1 > 60).sum() > 5 and (~bracketed).sum() > 5
     assert first.min() == 0 and last.max() == len(Z) - 1
+
+
+@pytest.mark.parametrize("frac", [0.5, 1e-13, 1.0 - 1e-13, 0.25])
+def test_ecliptic_pair_order_too_close_to_call_from_f(frac):
+    # roots of p . z = cos(target) placed at a fraction of a ring: half way (|D| of the two
+    # rings equal to first order, so f alone cannot order them), a hair after a ring (D
+    # there ~1e-16: its sign is not known from f) and a quarter (ordered from f)
+    strat = Ecliptic(start_lon_deg=33.0)
+    Z = strat.ring_axes(60.0)
+    target, reach = np.radians(85.5), np.radians(0.15)
+    c_lo, c_hi = passages.band(target, reach)
+    lon0 = np.radians(33.0)
+    dlon = np.radians(strat.params["rate_deg_per_day"] / 24.0)
+    rng = np.random.default_rng(21)
+    n = 400
+    lat = np.arcsin(rng.uniform(-0.95, 0.95, n))
+    a_c = np.arccos(np.cos(target) / np.cos(lat))
+    k = rng.integers(100, len(Z) - 100, n)
+    side = np.where(rng.random(n) < 0.5, 1.0, -1.0)  # root after / before the longitude
+    lon = lon0 + (k + frac) * dlon - side * a_c
+    P = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], 1)
+    f = np.einsum("ij,ij->i", P, Z[k]), np.einsum("ij,ij->i", P, Z[k + 1])
+    g0, g1 = np.abs(f[0] - np.cos(target)), np.abs(f[1] - np.cos(target))
+    rho, tau, gmin = passages._pair_order_bounds(c_lo, c_hi)
+    unsure = (np.minimum(g0, g1) * rho + tau >= np.maximum(g0, g1)) | (np.minimum(g0, g1) <= gmin)
+    assert unsure.mean() > 0.9 if frac != 0.25 else not unsure.any()
+    src, first, last, best, d, ring2, bracketed = passages.ecliptic_passages(
+        P, Z, lon0, dlon, c_lo, c_hi, target
+    )
+    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
+    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
+    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
+    np.testing.assert_array_equal(best, best_ref)
+    np.testing.assert_array_equal(d, d_ref)
+    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
+    np.testing.assert_array_equal(ring2, ring2_ref)
+    np.testing.assert_array_equal(bracketed, br_ref)
+    # every constructed root is in a passage, at ring k or k + 1
+    at = np.isin(best, np.concatenate([k, k + 1]))
+    assert at.sum() >= n
