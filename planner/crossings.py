@@ -374,8 +374,13 @@ def chunk_passages(
     :func:`find_passages_and_pairs` on those rows, ``source`` mapped back to the catalogue
     rows; the first half of :func:`passage_columns`.
     """
+    rows = np.asarray(rows, dtype=np.int64)
+    if len(rows) and rows[-1] - rows[0] + 1 == len(rows) and (np.diff(rows) == 1).all():
+        pick = slice(int(rows[0]), int(rows[-1]) + 1)  # a range: a view, no copy
+    else:
+        pick = rows
     src, k_b, d_b, n_rings, k2, bracketed = find_passages_and_pairs(
-        np.take(P, rows, axis=0),
+        P[pick],
         Z,
         target,
         reach,
@@ -383,7 +388,7 @@ def chunk_passages(
         coarse_rings=coarse_rings,
         progress=progress,
         task=task,
-        lon_rad=None if lon_rad is None else np.take(lon_rad, rows),
+        lon_rad=None if lon_rad is None else lon_rad[pick],
     )
     return np.take(rows, src), k_b, d_b, n_rings, k2, bracketed
 
