@@ -155,7 +155,7 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None, 
     step = abs(dlon_rad)
     inv = 1.0 / step
     R = 2.0 * np.pi * inv
-    u = (lam - lon0_rad) * (1.0 / dlon_rad)
+    u = (lam - float(np.mod(lon0_rad, 2.0 * np.pi))) * (1.0 / dlon_rad)
     eps = _EDGE_EPS_RAD * inv
     ao, ai = a_out * inv, a_in * inv
     # per source the arcs that can hold a ring of [0, K - 1]: from the first whose end
