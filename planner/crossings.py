@@ -467,27 +467,6 @@ def passage_columns(
     return columns_of_passages(P, found, rings, yc)
 
 
-#: The catalogue's float columns of the table, one value per source.
-_FLOAT_COLUMNS = ("snr", "ra_deg", "dec_deg", "glon_deg", "glat_deg", "elon_deg", "elat_deg")
-
-
-def _column_block(n, dtypes):
-    """Arrays of length ``n`` (name -> dtype), all carved out of one allocation.
-
-    A fresh table is ~80 MB written once; as one allocation (numpy maps large ones on
-    huge pages where the kernel allows) it costs a few dozen first-touch page faults
-    instead of ~20,000 (one per 4 KiB page of ~20 separate arrays), ~10 % of the whole
-    step here.  Each array is a contiguous, aligned view of its own part of the block.
-    """
-    sizes = [-(-n * np.dtype(t).itemsize // 64) * 64 for t in dtypes.values()]
-    buf = np.empty(max(sum(sizes), 1), np.uint8)
-    out, at = {}, 0
-    for (c, t), size in zip(dtypes.items(), sizes, strict=True):
-        out[c] = buf[at : at + n * np.dtype(t).itemsize].view(t)
-        at += size
-    return out
-
-
 def compute_crossings(
     catalog_df: pd.DataFrame,
     strategy,
@@ -595,7 +574,7 @@ def compute_crossings(
         for c0 in range(0, len(usable), chunk)
     ]
     n_passages = sum(len(f[0]) for f in found)
-    cols = _column_block(n_passages, {**PASSAGE_COLUMNS, **dict.fromkeys(_FLOAT_COLUMNS, float)})
+    cols = {c: np.empty(n_passages, t) for c, t in PASSAGE_COLUMNS.items()}
     at = 0
     while found:
         f = found.pop(0)
@@ -606,14 +585,11 @@ def compute_crossings(
     # the catalogue's columns, gathered once for all passages
     cols["name"] = _take_column(catalog_df["name"], s_b)
     cols["class"] = _take_column(catalog_df["class"], s_b)
-    per_source = {
-        "snr": snr,
-        "ra_deg": catalog_df["ra_deg"].to_numpy(float),
-        "dec_deg": catalog_df["dec_deg"].to_numpy(float),
-        **coords,
-    }
-    for c in _FLOAT_COLUMNS:
-        np.take(per_source[c], s_b, out=cols[c], mode="clip")
+    cols["snr"] = np.take(snr, s_b)
+    cols["ra_deg"] = np.take(catalog_df["ra_deg"].to_numpy(float), s_b)
+    cols["dec_deg"] = np.take(catalog_df["dec_deg"].to_numpy(float), s_b)
+    for c in ("glon_deg", "glat_deg", "elon_deg", "elat_deg"):
+        cols[c] = np.take(coords[c], s_b)
     out = pd.DataFrame(
         {c: cols[c] for c in OUTPUT_COLUMNS},
         columns=OUTPUT_COLUMNS,
