@@ -1,7 +1,8 @@
 """Shared pieces of the HTML reports: page frame, CSS, tables, inline PNG figures, map.
 
-Every figure is rendered with matplotlib (Agg) into PNG bytes and inlined as a base64
-``data:`` URI; the CSS is inline too. A report therefore loads nothing from anywhere: it can
+Every figure is inlined as a base64 ``data:`` URI: PNG bytes rendered with matplotlib
+(Agg), or SVG written directly (the sweep report's, :mod:`planner.report_svg`); the CSS is
+inline too. A report therefore loads nothing from anywhere: it can
 be mailed, archived or opened offline and always looks the same.
 
 The sky map is in **galactic coordinates** (HEALPix, ``NSIDE = 16``, RING ordering): the
@@ -86,13 +87,15 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
-def _img(png: bytes, alt: str) -> str:
-    b64 = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{b64}">'
+def _img(image: bytes, alt: str) -> str:
+    """An ``<img>`` with ``image`` inline: PNG bytes, or an SVG document (``<svg ...``)."""
+    kind = "svg+xml" if image.lstrip()[:4] in (b"<svg", b"<?xm") else "png"
+    b64 = base64.b64encode(image).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/{kind};base64,{b64}">'
 
 
-def _figure(png: bytes, alt: str, caption: str) -> str:
-    return f"<figure>{_img(png, alt)}<figcaption>{caption}</figcaption></figure>"
+def _figure(image: bytes, alt: str, caption: str) -> str:
+    return f"<figure>{_img(image, alt)}<figcaption>{caption}</figcaption></figure>"
 
 
 def _fmt(x, nd: int = 2) -> str:

@@ -59,52 +59,6 @@ def heat_limits(sweep_df: pd.DataFrame, value: str) -> tuple[float, float]:
     return 0.0, top if top > 0 else 1.0
 
 
-def _canvas_png(fig, pool=None):
-    """PNG of what the figure's Agg canvas holds now (no new drawing).
-
-    With ``pool`` (an executor) the pixels are copied and encoded there: a Future of the
-    bytes. PIL encodes without the GIL, so the next pair is drawn meanwhile.
-    """
-    pixels = np.asarray(fig.canvas.buffer_rgba())
-    if pool is None:
-        return _encode_png(pixels)
-    return pool.submit(_encode_png, pixels.copy())
-
-
-def _encode_png(pixels: np.ndarray) -> bytes:
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(pixels).save(buf, format="png", compress_level=PNG_LEVEL)
-    return buf.getvalue()
-
-
-#: zlib level of the report's PNGs. The heat maps are flat colour: level 1 makes files as
-#: small as the default level 6 (within a few %) in ~2/3 of the time (encoding was ~40 %
-#: of drawing a heat-map pair). The pixels are the same at every level.
-PNG_LEVEL = 1
-
-
-def _png_fast(fig) -> bytes:
-    """:func:`planner.report_html._png` (same pixels) at zlib level :data:`PNG_LEVEL`."""
-    import io
-
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(
-        buf,
-        format="png",
-        dpi=96,
-        bbox_inches="tight",
-        pil_kwargs={"compress_level": PNG_LEVEL},
-    )
-    plt.close(fig)
-    return buf.getvalue()
-
-
 def _grid(sub: pd.DataFrame, value: str) -> pd.DataFrame:
     """``value`` over (amplitude rows, phase columns), the mean where a cell has several
     rows: ``pivot_table(index="amplitude_deg", columns="phase_deg", values=value)`` for
@@ -123,157 +77,41 @@ def _grid(sub: pd.DataFrame, value: str) -> pd.DataFrame:
     return pd.DataFrame(z, index=pd.Index(a_ax), columns=pd.Index(p_ax))
 
 
-class _HeatFigure:
-    """The heat-map figure of :func:`_fig_heat_pair`, laid out once and redrawn per pair.
+#: The two quantities of the heat maps (rows of the figure): column, label.
+HEAT_METRICS = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
 
-    Every (rho, requirement) pair of a sweep has the same grid of strategies, so the axes,
-    ticks, labels and colour bars (most of matplotlib's cost) are built for the first pair
-    only; the next pairs change the images, the cell values and the titles.
+
+def _fig_heat_pair(sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float) -> bytes:
+    """Heat maps over (phase, amplitude) of weekly min and mean, one column per n (SVG).
+
+    Each cell is one strategy (the mean where a cell has several rows), its colour on
+    ``viridis`` over ``lims[value]``; small grids also print each cell's value.
     """
+    from planner.report_svg import heat_pair_svg
 
-    METRICS = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
-
-    def __init__(self, pool=None):
-        self.fig = None
-        self.signature = None
-        self.pool = pool  # executor for the PNG encoding (render then returns Futures)
-
-    def close(self) -> None:
-        import matplotlib.pyplot as plt
-
-        if self.fig is not None:
-            plt.close(self.fig)
-        self.fig, self.signature = None, None
-
-    def render(self, sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float):
-        periods = np.unique(sl["periods"].to_numpy(float))
-        grids = {}
-        for row, (value, _) in enumerate(self.METRICS):
-            for col, n in enumerate(periods):
-                sub = sl[np.isclose(sl["periods"].to_numpy(float), n)]
-                grids[row, col] = _grid(sub, value)
-        signature = (
-            tuple(periods),
-            tuple((tuple(g.index), tuple(g.columns)) for g in grids.values()),
-            tuple(tuple(lims[v]) for v, _ in self.METRICS),
-        )
-        if signature != self.signature:
-            self.close()
-            self._build(periods, grids, lims)
-            self.signature = signature
-        fig = self.fig
-        # the static parts (axes, ticks, labels, colour bars) from the first drawing; only
-        # the images (which cover their axes), the cell values and the title are drawn again
-        fig.canvas.restore_region(self.background)
-        for (row, col), piv in grids.items():
-            z = piv.to_numpy(float)
-            im = self.images[row, col]
-            im.set_data(z)
-            ax = im.axes
-            ax.draw_artist(im)
-            for sp in ax.spines.values():
-                ax.draw_artist(sp)
-            vmin, vmax = lims[self.METRICS[row][0]]
-            mid = 0.5 * (vmin + vmax)
-            for (i, j), t in self.cells[row, col].items():
-                v = z[i, j]
-                t.set_text(f"{v:.3g}" if np.isfinite(v) else "")
-                t.set_color("white" if v < mid else "black")
-                ax.draw_artist(t)
-        fig.draw_artist(self.title_band)
-        self.title.set_text(f"rho = {rho:g} deg, requirement {req:g} arcmin")
-        fig.draw_artist(self.title)
-        return _canvas_png(fig, self.pool)
-
-    def _build(self, periods, grids, lims) -> None:
-        import matplotlib.pyplot as plt
-
-        fig, axes = plt.subplots(
-            2,
-            len(periods),
-            figsize=(4.2 * len(periods) + 1.2, 6.4),
-            squeeze=False,
-            layout="constrained",
-        )
-        self.images, self.cells = {}, {}
-        for row, (value, label) in enumerate(self.METRICS):
-            vmin, vmax = lims[value]
-            for col, n in enumerate(periods):
-                ax = axes[row, col]
-                piv = grids[row, col]
-                a = piv.index.to_numpy(float)
-                p = piv.columns.to_numpy(float)
-                z = piv.to_numpy(float)
-                self.images[row, col] = ax.imshow(
-                    z,
-                    origin="lower",
-                    aspect="auto",
-                    cmap="viridis",
-                    interpolation="nearest",
-                    vmin=vmin,
-                    vmax=vmax,
-                )
-                cells = {}
-                if z.size <= 160:  # small grids: print the value in each cell
-                    for i, j in np.ndindex(z.shape):
-                        cells[i, j] = ax.text(
-                            j, i, "", ha="center", va="center", fontsize=6 if z.shape[1] > 8 else 7
-                        )
-                self.cells[row, col] = cells
-                ax.set_xticks(range(len(p)))
-                ax.set_xticklabels(
-                    [f"{v:g}" for v in p], rotation=90 if len(p) > 8 else 0, fontsize=7
-                )
-                ax.set_yticks(range(len(a)))
-                ax.set_yticklabels([f"{v:g}" for v in a], fontsize=7)
-                if row == 1:
-                    ax.set_xlabel("phase phi (deg)")
-                if col == 0:
-                    ax.set_ylabel(f"{label}\namplitude A (deg)")
-                ax.set_title(f"{label}, n = {n:g} per year", fontsize=9)
-            fig.colorbar(
-                self.images[row, 0],
-                ax=list(axes[row]),
-                label="usable calibrators / week",
-                shrink=0.9,
+    periods = np.unique(sl["periods"].to_numpy(float))
+    n_of = sl["periods"].to_numpy(float)
+    panels = {}
+    for col, n in enumerate(periods):
+        sub = sl[np.isclose(n_of, n)]
+        for row, (value, _) in enumerate(HEAT_METRICS):
+            piv = _grid(sub, value)
+            panels[row, col] = (
+                piv.index.to_numpy(float),
+                piv.columns.to_numpy(float),
+                piv.to_numpy(float),
             )
-        self.title = fig.suptitle("rho = 0 deg, requirement 0 arcmin", fontsize=10)
-        fig.set_dpi(96)
-        # lay out and draw once (a title of the usual size), then keep the positions; the
-        # images are redrawn whole for every pair, and the title's band (nothing else is
-        # there) is painted over with the figure's colour before the next title
-        fig.canvas.draw()
-        fig.set_layout_engine("none")
-        box = self.title.get_window_extent()
-        inv = fig.transFigure.inverted()
-        (_, y0), (_, y1) = inv.transform([(0, box.y0 - 2), (0, box.y1 + 2)])
-        self.title_band = plt.Rectangle(
-            (0, y0),
-            1,
-            y1 - y0,
-            transform=fig.transFigure,
-            facecolor=fig.get_facecolor(),
-            edgecolor="none",
-            figure=fig,
-        )
-        self.background = fig.canvas.copy_from_bbox(fig.bbox)
-        self.fig = fig
+    return heat_pair_svg(
+        panels,
+        [label for _, label in HEAT_METRICS],
+        periods.tolist(),
+        [tuple(lims[v]) for v, _ in HEAT_METRICS],
+        f"rho = {rho:g} deg, requirement {req:g} arcmin",
+    )
 
 
-def _fig_heat_pair(
-    sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float, canvas=None
-) -> bytes:
-    """Heat maps over (phase, amplitude) of weekly min and mean, one column per n.
-
-    ``canvas`` (a ``_HeatFigure``) is reused from one call to the next when given.
-    """
-    if canvas is not None:
-        return canvas.render(sl, lims, rho, req)
-    own = _HeatFigure()
-    try:
-        return own.render(sl, lims, rho, req)
-    finally:
-        own.close()
+#: Line styles of the curves figure (px at 96 dpi: 1.6 pt = 2.1 px, 2.2 pt = 2.9 px).
+_CURVE_PX = {"best": 2.1, "worst": 2.1, "baseline": 2.9}
 
 
 def _fig_curves(
@@ -281,42 +119,39 @@ def _fig_curves(
     labels: Mapping[str, str],
     kinds: Mapping[str, str] | None = None,
 ) -> bytes:
-    """Weekly totals of a few strategies; ``kinds[key]`` is best / worst / baseline."""
-    import matplotlib.pyplot as plt
+    """Weekly totals of a few strategies (SVG); ``kinds[key]`` is best / worst / baseline.
+
+    Best: blues, solid; worst: reds, dashed (darkest first); the baseline black.
+    """
+    from planner.report_svg import BLUES, REDS, curves_svg, sequential_colour
 
     kinds = dict(kinds or {})
-    style = {
-        "best": {"cmap": plt.get_cmap("Blues"), "ls": "-"},
-        "worst": {"cmap": plt.get_cmap("Reds"), "ls": "--"},
-    }
+    nodes = {"best": BLUES, "worst": REDS}
     count = {"best": 0, "worst": 0}
     n_kind = {k: sum(1 for v in kinds.values() if v == k) for k in count}
-    fig, ax = plt.subplots(figsize=(10, 4.2))
-    for key, y in curves.items():
-        y = np.asarray(y, float)
+    styles = {}
+    for key in curves:
         kind = kinds.get(key, "best")
         if kind == "baseline":
-            ax.plot(np.arange(y.size), y, color="k", lw=2.2, label=labels.get(key, key))
+            styles[key] = ("#000000", _CURVE_PX["baseline"], "solid")
             continue
-        st = style.get(kind, style["best"])
-        i = count.get(kind, 0)
+        kind = kind if kind in nodes else "best"
+        i = count[kind]
         count[kind] = i + 1
         shade = 0.95 - 0.45 * i / max(n_kind.get(kind, 1) - 1, 1)
-        ax.plot(
-            np.arange(y.size),
-            y,
-            lw=1.6,
-            ls=st["ls"],
-            color=st["cmap"](shade),
-            label=labels.get(key, key),
+        styles[key] = (
+            sequential_colour(nodes[kind], shade),
+            _CURVE_PX[kind],
+            "dashed" if kind == "worst" else "solid",
         )
-    ax.axhline(1.0, color="k", lw=0.8, ls=":")
-    ax.set_yscale("log")
-    ax.set_xlabel("mission week")
-    ax.set_ylabel("expected usable calibrators (log scale)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, frameon=False, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))
-    return _png_fast(fig)
+    return curves_svg(
+        curves,
+        {k: labels.get(k, k) for k in curves},
+        styles,
+        xlabel="mission week",
+        ylabel="expected usable calibrators (log scale)",
+        hline=1.0,
+    )
 
 
 def distinct_strategies(sl: pd.DataFrame) -> pd.DataFrame:
@@ -450,35 +285,23 @@ def render_sweep_report(
         order = sorted(
             pairs.tolist(), key=lambda t: not (np.isclose(t[0], rho) and np.isclose(t[1], req))
         )
-        from concurrent.futures import ThreadPoolExecutor
-
-        pool = ThreadPoolExecutor(1, thread_name_prefix="pointcal-report-png")
-        canvas = _HeatFigure(pool)
-        try:
-            drawn = []
-            for r, q in order:
-                sub = sweep_df[
-                    np.isclose(sweep_df["rho_deg"].to_numpy(float), r)
-                    & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), q)
-                ]
-                drawn.append((r, q, sub, _fig_heat_pair(sub, lims, r, q, canvas=canvas)))
-            for k, (r, q, sub, png) in enumerate(drawn):
-                fig = _figure(
-                    png.result() if hasattr(png, "result") else png,
-                    f"heat maps rho={r:g} requirement={q:g}",
-                    f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
-                    "(bottom) of the expected usable calibrators, one column per n.",
-                )
-                summary_line = (
-                    f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
-                    f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
-                )
-                body.append(
-                    f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
-                )
-        finally:
-            canvas.close()
-            pool.shutdown(wait=True)
+        rho_of = sweep_df["rho_deg"].to_numpy(float)
+        req_of = sweep_df["requirement_arcmin"].to_numpy(float)
+        for k, (r, q) in enumerate(order):
+            sub = sweep_df[np.isclose(rho_of, r) & np.isclose(req_of, q)]
+            fig = _figure(
+                _fig_heat_pair(sub, lims, r, q),
+                f"heat maps rho={r:g} requirement={q:g}",
+                f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
+                "(bottom) of the expected usable calibrators, one column per n.",
+            )
+            summary_line = (
+                f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
+                f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
+            )
+            body.append(
+                f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'
+            )
 
     ranked = distinct_strategies(sl).sort_values(["weekly_min", "weekly_mean"], ascending=False)
     best = ranked.head(n_best)

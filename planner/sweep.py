@@ -187,20 +187,6 @@ def _report_progress(progress, total: int):
     return step
 
 
-def _import_in_background(*modules: str) -> None:
-    """Import ``modules`` in a daemon thread: the report's plotting library (~1 s to
-    import) loads while this process mostly waits for the workers, not after them."""
-    import importlib
-    import threading
-
-    def load():
-        for m in modules:
-            with contextlib.suppress(Exception):  # the report imports it again, and reports
-                importlib.import_module(m)
-
-    threading.Thread(target=load, name="pointcal-sweep-imports", daemon=True).start()
-
-
 # --------------------------------------------------------------------------------------
 # the sweep
 # --------------------------------------------------------------------------------------
@@ -395,8 +381,6 @@ def run_sweep(
         # ecliptic and galactic coordinates once, not once per strategy on the workers
         data = (with_coordinates(catalog), instrument) if todo else None
     args = (rho_deg_list, requirement_list, float(mission_days), start, crossings_fn, weekly_fn)
-    if report and todo and scheduler != "synchronous":
-        _import_in_background("matplotlib.pyplot", "planner.report")
     t_start, c_start = time.perf_counter(), time.process_time()
     if todo and scheduler == "synchronous":
         for ck, s in todo:

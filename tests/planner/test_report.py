@@ -6,6 +6,7 @@ import base64
 import io
 import re
 from types import SimpleNamespace
+from xml.etree import ElementTree
 
 import healpy as hp
 import numpy as np
@@ -15,6 +16,7 @@ import pytest
 from planner import report, report_sweep
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+SVG = "{http://www.w3.org/2000/svg}"
 
 
 def fake_weekly_result(sky="synthetic", n_weeks=53, n_cross=2000, seed=0):
@@ -58,6 +60,12 @@ def fake_weekly_result(sky="synthetic", n_weeks=53, n_cross=2000, seed=0):
 
 def images(text):
     return re.findall(r'<img[^>]*src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)
+
+
+def any_images(text):
+    """``(kind, bytes)`` of every inline image: ``png`` or ``svg+xml``."""
+    found = re.findall(r'<img[^>]*src="data:image/(png|svg\+xml);base64,([A-Za-z0-9+/=]+)"', text)
+    return [(kind, base64.b64decode(b64)) for kind, b64 in found]
 
 
 def test_weekly_report_self_contained_and_decodable(tmp_path):
@@ -196,12 +204,18 @@ def test_sweep_report(tmp_path):
         ],
     }
     text = report.write_sweep_report(table, summary, weekly, tmp_path / "s.html").read_text()
-    imgs = images(text)
-    # one heat-map figure per (rho, requirement) pair of the sweep, plus the curves
+    imgs = any_images(text)
+    # one heat-map figure per (rho, requirement) pair of the sweep, plus the curves: SVG
+    # documents whose raster parts are PNGs
     n_pairs = len(table[["rho_deg", "requirement_arcmin"]].drop_duplicates())
     assert len(imgs) == n_pairs + 1 == 3
-    for b64 in imgs:
-        assert base64.b64decode(b64)[:8] == PNG_MAGIC
+    for kind, doc in imgs:
+        assert kind == "svg+xml"
+        root = ElementTree.fromstring(doc)
+        assert root.tag == f"{SVG}svg" and float(root.get("width")) > 0
+        for im in root.iter(f"{SVG}image"):
+            uri = im.get("href")
+            assert base64.b64decode(uri.split(",", 1)[1])[:8] == PNG_MAGIC
     assert "SYNTHETIC SKY" in text
     # the best strategy at rho=0 (largest weekly minimum) is named in the best table
     sl = table[table.rho_deg == 0.0]
@@ -357,9 +371,9 @@ def test_sweep_heat_maps_every_pair_zero_based_scale_and_ranking(tmp_path, monke
     seen = []
     real = report_sweep._fig_heat_pair
 
-    def spy(sl, lims, rho, req, canvas=None):
+    def spy(sl, lims, rho, req):
         seen.append((rho, req, dict(lims)))
-        return real(sl, lims, rho, req, canvas=canvas)
+        return real(sl, lims, rho, req)
 
     monkeypatch.setattr(report_sweep, "_fig_heat_pair", spy)
     text = report.write_sweep_report(table, {"sky": "iras"}, weekly, tmp_path / "s.html")

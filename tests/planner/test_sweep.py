@@ -656,7 +656,7 @@ def test_cli_sweep_end_to_end(cli_inputs, tmp_path, capsys):
     assert len(table) == 4 * 2 * 2
     assert sorted(table.phase_deg.unique()) == [0.0, 180.0]
     html = (out / "report.html").read_text()
-    assert "SYNTHETIC SKY" in html and "data:image/png;base64," in html
+    assert "SYNTHETIC SKY" in html and "data:image/svg+xml;base64," in html
     # a stricter requirement never gives more usable calibrators (P_use is monotonic)
     piv = table.pivot_table(
         index=["strategy_key", "rho_deg"], columns="requirement_arcmin", values="total"
