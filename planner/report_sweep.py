@@ -59,13 +59,24 @@ def heat_limits(sweep_df: pd.DataFrame, value: str) -> tuple[float, float]:
     return 0.0, top if top > 0 else 1.0
 
 
-def _grid(sub: pd.DataFrame, value: str) -> pd.DataFrame:
+#: The sweep table's columns the heat maps read.
+_HEAT_COLUMNS = ("amplitude_deg", "periods", "phase_deg", "weekly_min", "weekly_mean")
+
+
+def _float_columns(df, names) -> dict[str, np.ndarray]:
+    """``{name: float array}`` of the columns ``names`` (non-numbers as NaN): the heat maps
+    slice these arrays, not the table (a DataFrame row selection copies every column)."""
+    return {c: np.asarray(pd.to_numeric(df[c], errors="coerce"), float) for c in names}
+
+
+def _grid(sub, value: str) -> pd.DataFrame:
     """``value`` over (amplitude rows, phase columns), the mean where a cell has several
     rows: ``pivot_table(index="amplitude_deg", columns="phase_deg", values=value)`` for
-    finite values, without its groupby (60 of them per report)."""
-    v = pd.to_numeric(sub[value], errors="coerce").to_numpy(float)
-    a = sub["amplitude_deg"].to_numpy(float)
-    p = sub["phase_deg"].to_numpy(float)
+    finite values, without its groupby (60 of them per report).  ``sub``: a DataFrame or
+    a mapping of column arrays."""
+    v = np.asarray(pd.to_numeric(sub[value], errors="coerce"), float)
+    a = np.asarray(sub["amplitude_deg"], float)
+    p = np.asarray(sub["phase_deg"], float)
     ok = np.isfinite(v) & np.isfinite(a) & np.isfinite(p)
     a_ax, ia = np.unique(a[ok], return_inverse=True)
     p_ax, ip = np.unique(p[ok], return_inverse=True)
@@ -81,19 +92,24 @@ def _grid(sub: pd.DataFrame, value: str) -> pd.DataFrame:
 HEAT_METRICS = (("weekly_min", "weekly minimum"), ("weekly_mean", "weekly mean"))
 
 
-def _fig_heat_pair(sl: pd.DataFrame, lims: Mapping[str, tuple], rho: float, req: float) -> bytes:
+def _fig_heat_pair(sl, lims: Mapping[str, tuple], rho: float, req: float) -> bytes:
     """Heat maps over (phase, amplitude) of weekly min and mean, one column per n (SVG).
+
+    ``sl``: the rows of one (rho, requirement) pair, a DataFrame or a dict of the
+    ``_HEAT_COLUMNS`` arrays.
 
     Each cell is one strategy (the mean where a cell has several rows), its colour on
     ``viridis`` over ``lims[value]``; small grids also print each cell's value.
     """
     from planner.report_svg import heat_pair_svg
 
-    periods = np.unique(sl["periods"].to_numpy(float))
-    n_of = sl["periods"].to_numpy(float)
+    cols = sl if isinstance(sl, dict) else _float_columns(sl, _HEAT_COLUMNS)
+    n_of = cols["periods"]
+    periods = np.unique(n_of[np.isfinite(n_of)])
     panels = {}
     for col, n in enumerate(periods):
-        sub = sl[np.isclose(n_of, n)]
+        at = np.isclose(n_of, n)
+        sub = {c: v[at] for c, v in cols.items()}
         for row, (value, _) in enumerate(HEAT_METRICS):
             piv = _grid(sub, value)
             panels[row, col] = (
@@ -285,10 +301,11 @@ def render_sweep_report(
         order = sorted(
             pairs.tolist(), key=lambda t: not (np.isclose(t[0], rho) and np.isclose(t[1], req))
         )
-        rho_of = sweep_df["rho_deg"].to_numpy(float)
-        req_of = sweep_df["requirement_arcmin"].to_numpy(float)
+        cols = _float_columns(sweep_df, ("rho_deg", "requirement_arcmin", *_HEAT_COLUMNS))
         for k, (r, q) in enumerate(order):
-            sub = sweep_df[np.isclose(rho_of, r) & np.isclose(req_of, q)]
+            at = np.isclose(cols["rho_deg"], r) & np.isclose(cols["requirement_arcmin"], q)
+            sub = {c: v[at] for c, v in cols.items()}
+            wmin = sub["weekly_min"][np.isfinite(sub["weekly_min"])]
             fig = _figure(
                 _fig_heat_pair(sub, lims, r, q),
                 f"heat maps rho={r:g} requirement={q:g}",
@@ -297,7 +314,8 @@ def render_sweep_report(
             )
             summary_line = (
                 f"<summary>rho = {r:g} deg, requirement {q:g}' &mdash; weekly minimum "
-                f"{_fmt(sub['weekly_min'].min())} to {_fmt(sub['weekly_min'].max())}</summary>"
+                f"{_fmt(wmin.min() if wmin.size else None)} to "
+                f"{_fmt(wmin.max() if wmin.size else None)}</summary>"
             )
             body.append(
                 f'<details class="heat"{" open" if k == 0 else ""}>{summary_line}{fig}</details>'

@@ -348,7 +348,7 @@ def run_sweep(
     step = _report_progress(progress, len(strategies))
     if reused:
         step(len(reused))
-    label_of = {k: strategy_labels(s) for k, s in zip(keys, strategies, strict=True)}
+    label_of = {k: strategy_labels(s, k) for k, s in zip(keys, strategies, strict=True)}
 
     def part_spec(batch_keys) -> PartSpec:
         members = [[(k, label_of[k]) for k, _ in groups[ck]] for ck in batch_keys]

@@ -36,6 +36,23 @@ CONNECT_TIMEOUT_S = 5
 #: should get the same two variables.
 WORKER_ENV = {"MALLOC_MMAP_THRESHOLD_": 33554432, "MALLOC_TRIM_THRESHOLD_": 67108864}
 
+#: Dask settings of the local cluster (scheduler, nannies, workers).  A sweep runs a few
+#: dozen tasks of ~0.1-1 s on as many processes as cores, with no dashboard: the periodic
+#: housekeeping Dask does for long interactive sessions is then a measurable share of the
+#: CPU the sweep competes for.  Idle, a 2-worker cluster's client process (it runs the
+#: scheduler) spent ~70 ms of CPU per second and each worker ~55 ms/s; with these ~13 and
+#: ~5 ms/s.  The workers' statistical profiler (a stack sample of every thread every
+#: 10 ms, feeding the dashboard's profile page) is off; the event-loop health check
+#: (a warning when a loop blocks for seconds) ticks every second instead of every 20 ms;
+#: memory is read every second instead of every 100 ms (the nanny still restarts a worker
+#: above its memory limit) and the resource monitor (dashboard plots) every 5 s.
+CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+}
+
 
 def connect(scheduler=None, *, n_workers: int | None = None):
     """A ``(client, cluster)`` pair: a LocalCluster by default, or an existing scheduler.
@@ -66,6 +83,7 @@ def connect(scheduler=None, *, n_workers: int | None = None):
         import dask
 
         env_cfg = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in WORKER_ENV.items()}
+        env_cfg.update(CLUSTER_CONFIG)
         with (
             _sigint_ignored(),
             warnings.catch_warnings(),
@@ -210,6 +228,29 @@ def batch_size(n_strategies: int, n_workers: int) -> int:
     return max(1, min(MAX_BATCH, math.ceil(int(n_strategies) / n)))
 
 
+def batch_sizes(n_strategies: int, n_workers: int) -> list[int]:
+    """Strategies per task, in submission order: :func:`batch_size` each, except the last
+    ones, which shrink to the remaining strategies over the workers (down to a quarter of
+    a batch), so that the workers finish together rather than one waiting on the other's
+    last full batch.
+
+    Examples
+    --------
+    >>> batch_sizes(1000, 2)[-5:], len(batch_sizes(1000, 2))
+    ([25, 25, 13, 6, 6], 42)
+    >>> batch_sizes(8, 1)
+    [2, 2, 2, 2]
+    """
+    size = batch_size(n_strategies, n_workers)
+    smallest = max(1, size // 4)
+    out, left = [], int(n_strategies)
+    while left > 0:
+        n = min(left, size, max(smallest, math.ceil(left / max(1, int(n_workers)))))
+        out.append(n)
+        left -= n
+    return out
+
+
 def n_workers_of(client) -> int:
     """Worker threads of a connected client (1 when it cannot say)."""
     try:
@@ -294,10 +335,10 @@ def run_batches(
         model_f = client.scatter(model, broadcast=True)
         on_workers = part_spec is not None and workers_are_local(client)
         run_id = uuid.uuid4().hex[:8]  # task keys unique even on a shared scheduler
-        size = batch_size(len(todo), n_workers_of(client))
-        batches, futs = {}, []
-        for i in range(0, len(todo), size):
+        batches, futs, i = {}, [], 0
+        for task, size in enumerate(batch_sizes(len(todo), n_workers_of(client))):
             batch = list(todo[i : i + size])
+            i += size
             part = part_spec([k for k, _ in batch]) if on_workers else None
             fut = client.submit(
                 evaluate_and_write,
@@ -306,7 +347,7 @@ def run_batches(
                 model_f,
                 *args,
                 part=part,
-                key=f"pointcal-sweep-{run_id}-{i // size}",
+                key=f"pointcal-sweep-{run_id}-{task}",
                 pure=False,
             )
             batches[fut.key] = [k for k, _ in batch]

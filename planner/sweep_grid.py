@@ -130,12 +130,13 @@ def sinusoidal_grid(
     return out
 
 
-def strategy_labels(strategy) -> dict:
+def strategy_labels(strategy, key: str | None = None) -> dict:
     """The label columns of a strategy's rows, in their order: ``strategy_key, strategy``
-    and its parameters sorted by name (scalars)."""
+    and its parameters sorted by name (scalars). ``key``: its :func:`strategy_key` when
+    the caller has it already."""
     params = strategy_params(strategy)
     return {
-        "strategy_key": strategy_key(strategy),
+        "strategy_key": strategy_key(strategy) if key is None else key,
         "strategy": strategy_name(strategy),
         **dict(sorted(params.items())),
     }

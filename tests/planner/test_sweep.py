@@ -338,7 +338,10 @@ def test_local_cluster_two_workers(tmp_path, monkeypatch):
     )
     assert res.n_computed == 8
     assert 0 < res.summary["compute_s"] <= res.summary["elapsed_s"]
-    assert res.summary["strategies_per_s"] == pytest.approx(8 / res.summary["compute_s"], rel=0.01)
+    # the rate is given to 2 decimals (0.35 for 0.345 on a loaded machine)
+    assert res.summary["strategies_per_s"] == pytest.approx(
+        8 / res.summary["compute_s"], rel=0.01, abs=0.005
+    )
     assert progress[-1] == (8, 8) and [d for d, _ in progress] == list(range(1, 9))
     # one crossing computation per strategy (not per rho x requirement)
     assert len(list(calls.iterdir())) == 8
@@ -380,6 +383,24 @@ def test_batches_of_strategies_one_part_each_and_resume(tmp_path, monkeypatch):
     assert len(list(calls.iterdir())) == 8 + 8  # the two fresh sweeps only
     pd.testing.assert_frame_equal(again.table, res.table)
     pd.testing.assert_frame_equal(again.weekly, res.weekly)
+
+
+@pytest.mark.parametrize("n,workers", [(1000, 2), (1000, 1), (100, 2), (8, 1), (8, 2), (7, 3)])
+def test_batch_sizes_cover_every_strategy_and_shrink_at_the_end(n, workers):
+    from planner.sweep_dask import batch_size, batch_sizes
+
+    sizes = batch_sizes(n, workers)
+    full = batch_size(n, workers)
+    assert sum(sizes) == n and min(sizes) >= 1 and max(sizes) <= full
+    assert sizes == sorted(sizes, reverse=True)  # the big batches first
+    # a batch is never more than the strategies left over the workers (except the floor
+    # of a quarter batch), so no worker starts a full batch while the other runs dry
+    left = n
+    for k in sizes:
+        assert k <= max(full // 4, 1, -(-left // workers))
+        left -= k
+    if workers == 1:  # one worker: plain batches
+        assert sizes == [full] * (n // full) + ([n % full] if n % full else [])
 
 
 # ----------------------------------------------------------------------------------------
@@ -792,6 +813,14 @@ def _malloc_env():
     return os.environ.get("MALLOC_MMAP_THRESHOLD_"), os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
+def _dask_settings():
+    import dask
+
+    from planner.sweep_dask import CLUSTER_CONFIG
+
+    return {k: dask.config.get(k) for k in CLUSTER_CONFIG}
+
+
 def test_local_cluster_workers_ignore_sigint():
     # Ctrl-C reaches the whole process group; the workers must leave it to the client
     import signal
@@ -806,6 +835,10 @@ def test_local_cluster_workers_ignore_sigint():
             # glibc's malloc thresholds as a plain process converges to, not Dask's trim
             env = client.run(_malloc_env)
             assert set(env.values()) == {("33554432", "67108864")}
+            # the cluster's housekeeping settings reach the worker processes (no profiler)
+            settings = client.run(_dask_settings)
+            assert list(settings.values()) == [sweep_dask.CLUSTER_CONFIG]
+            assert sweep_dask.CLUSTER_CONFIG["distributed.worker.profile.enabled"] is False
             # restored in this process
             assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
         finally:
