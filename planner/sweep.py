@@ -386,7 +386,12 @@ def run_sweep(
         for ck, s in todo:
             save([(ck, evaluate_batch(data, [s], model, *args)[0])])
     elif todo:
-        run_batches(todo, data, model, args, scheduler, n_workers, save, part_spec)
+        # the workers get the model's nodes around these rolls and requirements only: the
+        # same P_use bit for bit, ~40x less to scatter (UsabilityModel.for_pairs)
+        sent = model
+        if crossings_fn is None and weekly_fn is None and hasattr(model, "for_pairs"):
+            sent = model.for_pairs(rho_deg_list, requirement_list)
+        run_batches(todo, data, sent, args, scheduler, n_workers, save, part_spec)
     # strategies evaluated (and their parts written) per second of this stage, cluster
     # start included: the rate a user sees
     t_compute = time.perf_counter() - t_start

@@ -488,6 +488,68 @@ class UsabilityModel:
         same = np.isclose(ratio, 1.0, rtol=1e-12, atol=0.0)
         return np.where(same, psi, np.degrees(np.arccos(c)))
 
+    def for_pairs(self, rho_deg_list, requirement_list) -> UsabilityModel:
+        """A copy holding only the roll and requirement nodes these values interpolate
+        between (what a sweep sends to its workers).
+
+        :meth:`evaluate_many` at these rolls and requirements gives the same values as
+        this model, bit for bit: each value's cell and weight are computed from the same
+        two nodes (the nodes around each value are kept, and none is added between them),
+        and the SNR and phase axes are whole.  For the default grid (17 rolls x 150
+        requirements) at 3 rolls x 5 requirements the table is ~40x smaller (73 MB ->
+        ~2 MB pickled): scattering it to every worker and unpickling it there cost more
+        client CPU than anything else while the workers computed.  Other rolls and
+        requirements are outside the copy's grid (:class:`OutsideGridError`).
+
+        Parameters
+        ----------
+        rho_deg_list, requirement_list : sequence of float
+            As for :meth:`evaluate_many` (``None`` requirement: the default).
+
+        Raises
+        ------
+        OutsideGridError
+            A roll or requirement this model does not cover.
+        """
+        rho = np.asarray(rho_deg_list, float).reshape(-1)
+        req = np.array(
+            [self.requirement_arcmin if q is None else q for q in np.atleast_1d(requirement_list)],
+            dtype=float,
+        ).reshape(-1)
+        self.check_range(rho_deg=rho, requirement_arcmin=req)
+
+        def kept(axis, values):
+            if axis.size < 2 or values.size == 0:
+                return np.arange(axis.size)
+            i, _ = self._cell(axis, values)
+            return np.unique(np.concatenate([i, i + 1]))
+
+        kr, kq = kept(self.rho_deg, rho), kept(self.requirement_axis_arcmin, req)
+
+        def cut(table):  # (snr, second, roll, requirement)
+            return None if table is None else table[:, :, kr][:, :, :, kq]
+
+        area = self.area_frac
+        if area is not None and area.ndim == 3 and area.shape[2] == self.rho_deg.size:
+            area = area[:, :, kr]  # (snr, psi, roll)
+        return UsabilityModel(
+            self.snr,
+            self.psi_deg,
+            self.rho_deg[kr],
+            self.requirement_axis_arcmin[kq],
+            cut(self.grid),
+            settings=self.settings,
+            settings_hash=self.settings_hash,
+            instrument_name=self.instrument_name,
+            instrument_hash=self.instrument_hash,
+            requirement_arcmin=self.requirement_arcmin,
+            step_arcmin=self.step_arcmin,
+            detect_sigma=self.detect_sigma,
+            area_frac=area,
+            gap_ext_ratio=self.gap_ext_ratio if self.grid_ext is not None else None,
+            grid_ext=cut(self.grid_ext),
+        )
+
     # -- persistence -------------------------------------------------------------------
     def save(self, path) -> Path:
         """Write the model to ``path`` (.npz, atomically)."""
