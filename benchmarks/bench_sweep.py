@@ -16,8 +16,9 @@ compute stage (strategies evaluated, parts written) and the tables + report; str
 per second; the CPU seconds the workers and this process (the client) spent; and the
 time the same CPU work would take on idle cores (``projected``: the compute stage cannot
 be shorter than its busiest worker nor than all its CPU seconds spread over the cores,
-and the tables and report run in this process after it: the tables, and the report's PNG
-encoding, in threads beside the report's drawing). The load average is printed at
+and the tables and report run in this process after it: the tables in a thread beside
+the report's drawing). The cluster's start is not in the sweep's time (``pointcal plan
+sweep`` starts its cluster inside the sweep). The load average is printed at
 the start and the end: on a shared machine the wall times say little, the CPU seconds
 and the projection more. First, the CPU time of one strategy in one process (no Dask).
 With ``--n`` below 1,000 the time for 1,000 is extrapolated from the rate (said so).
@@ -182,9 +183,9 @@ def main() -> int:
         # the tail (tables, report) runs in this process alone, after the compute stage
         tail_cpu = client_cpu - res.timings["compute_client_cpu_s"]
         stage_cpu = sum(worker_cpu.values()) + (client_cpu - tail_cpu)
-        # the tables are built and written, and the report's PNGs encoded, in threads
-        # beside the report's drawing: on idle cores the tail lasts as long as the main
-        # thread's share, or its CPU spread over the cores
+        # the tables are built and written in a thread beside the report's drawing: on
+        # idle cores the tail lasts as long as the main thread's share, or its CPU spread
+        # over the cores
         tables_cpu = res.timings["tables_thread_cpu_s"]
         main_cpu = res.timings["tail_main_thread_cpu_s"]
         tail_proj = max(main_cpu, tail_cpu / n_cores)

@@ -114,8 +114,8 @@ class SweepResult:
         ``compute_s`` (wall) and ``compute_client_cpu_s`` (this process's CPU) of the
         compute stage; ``tables_thread_cpu_s``: CPU of the thread that built and wrote
         the two tables while the report was drawn; ``tail_main_thread_cpu_s``: CPU of
-        the calling thread after the compute stage (the report's PNGs are encoded in
-        another thread). For benchmarks.
+        the calling thread after the compute stage (tables, sweep.json, the report).
+        For benchmarks.
     """
 
     table: pd.DataFrame
