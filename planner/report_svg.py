@@ -237,7 +237,7 @@ def heat_pair_svg(
     for r in range(n_rows):
         y += TITLE_PX + 6
         y_panel.append(y)
-        y += PANEL_H + x_tick_h + (LABEL_PX + 8 if r == n_rows - 1 else 6)
+        y += PANEL_H + x_tick_h + (LABEL_PX + 8 if r == n_rows - 1 else 16)
     height = y + 4
 
     svg = _Svg()
