@@ -10,7 +10,7 @@ The browser lays out the text, so a figure stays sharp at any zoom.
   n; the cells are one small PNG per map (one pixel per cell, drawn without smoothing), the
   colours those of matplotlib's ``viridis`` (:data:`VIRIDIS_RGB`, the same 256 levels).
 - :func:`curves_svg`: weekly totals on a log axis, with a legend.
-- :func:`png_bytes`: a minimal PNG encoder (RGB or RGBA, 8 bits) for those cells.
+- :func:`png_bytes`: those cells as PNG (Pillow, which matplotlib already depends on).
 """
 
 from __future__ import annotations
@@ -18,8 +18,6 @@ from __future__ import annotations
 import base64
 import html
 import math
-import struct
-import zlib
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -61,31 +59,23 @@ TICK_PX, LABEL_PX, TITLE_PX, SUPTITLE_PX = 9.3, 12.0, 12.0, 13.3
 # pieces
 # --------------------------------------------------------------------------------------
 def png_bytes(pixels: np.ndarray, level: int = 6) -> bytes:
-    """PNG file of an ``(h, w, 3)`` RGB or ``(h, w, 4)`` RGBA uint8 array.
+    """PNG file (Pillow, zlib ``level``) of an ``(h, w, 3)`` RGB or ``(h, w, 4)`` RGBA uint8 array.
 
     Examples
     --------
     >>> png_bytes(np.zeros((1, 1, 3), np.uint8))[:8]
     b'\\x89PNG\\r\\n\\x1a\\n'
     """
+    import io
+
+    from PIL import Image
+
     px = np.ascontiguousarray(pixels, dtype=np.uint8)
-    h, w, c = px.shape
-    if c not in (3, 4):
-        raise ValueError(f"png_bytes: expected 3 or 4 channels, got {c}")
-    raw = np.zeros((h, 1 + w * c), np.uint8)  # filter byte 0 (none) before each row
-    raw[:, 1:] = px.reshape(h, w * c)
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        crc = zlib.crc32(tag + data) & 0xFFFFFFFF
-        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", crc)
-
-    header = struct.pack(">IIBBBBB", w, h, 8, 6 if c == 4 else 2, 0, 0, 0)
-    return (
-        b"\x89PNG\r\n\x1a\n"
-        + chunk(b"IHDR", header)
-        + chunk(b"IDAT", zlib.compress(raw.tobytes(), level))
-        + chunk(b"IEND", b"")
-    )
+    if px.ndim != 3 or px.shape[2] not in (3, 4):
+        raise ValueError(f"png_bytes: expected (h, w, 3) or (h, w, 4) pixels, got {px.shape}")
+    buf = io.BytesIO()
+    Image.fromarray(px).save(buf, format="png", compress_level=level)
+    return buf.getvalue()
 
 
 def viridis_rgba(z: np.ndarray, vmin: float, vmax: float) -> np.ndarray:
