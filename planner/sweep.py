@@ -114,8 +114,8 @@ class SweepResult:
         ``compute_s`` (wall) and ``compute_client_cpu_s`` (this process's CPU) of the
         compute stage; ``tables_thread_cpu_s``: CPU of the thread that built and wrote
         the two tables while the report was drawn; ``tail_main_thread_cpu_s``: CPU of
-        the calling thread after the compute stage (the report's PNGs are encoded in
-        another thread). For benchmarks.
+        the calling thread after the compute stage (tables, sweep.json, the report).
+        For benchmarks.
     """
 
     table: pd.DataFrame
@@ -185,20 +185,6 @@ def _report_progress(progress, total: int):
         progress(done[0], total)
 
     return step
-
-
-def _import_in_background(*modules: str) -> None:
-    """Import ``modules`` in a daemon thread: the report's plotting library (~1 s to
-    import) loads while this process mostly waits for the workers, not after them."""
-    import importlib
-    import threading
-
-    def load():
-        for m in modules:
-            with contextlib.suppress(Exception):  # the report imports it again, and reports
-                importlib.import_module(m)
-
-    threading.Thread(target=load, name="pointcal-sweep-imports", daemon=True).start()
 
 
 # --------------------------------------------------------------------------------------
@@ -362,7 +348,7 @@ def run_sweep(
     step = _report_progress(progress, len(strategies))
     if reused:
         step(len(reused))
-    label_of = {k: strategy_labels(s) for k, s in zip(keys, strategies, strict=True)}
+    label_of = {k: strategy_labels(s, k) for k, s in zip(keys, strategies, strict=True)}
 
     def part_spec(batch_keys) -> PartSpec:
         members = [[(k, label_of[k]) for k, _ in groups[ck]] for ck in batch_keys]
@@ -395,14 +381,17 @@ def run_sweep(
         # ecliptic and galactic coordinates once, not once per strategy on the workers
         data = (with_coordinates(catalog), instrument) if todo else None
     args = (rho_deg_list, requirement_list, float(mission_days), start, crossings_fn, weekly_fn)
-    if report and todo and scheduler != "synchronous":
-        _import_in_background("matplotlib.pyplot", "planner.report")
     t_start, c_start = time.perf_counter(), time.process_time()
     if todo and scheduler == "synchronous":
         for ck, s in todo:
             save([(ck, evaluate_batch(data, [s], model, *args)[0])])
     elif todo:
-        run_batches(todo, data, model, args, scheduler, n_workers, save, part_spec)
+        # the workers get the model's nodes around these rolls and requirements only: the
+        # same P_use bit for bit, ~40x less to scatter (UsabilityModel.for_pairs)
+        sent = model
+        if crossings_fn is None and weekly_fn is None and hasattr(model, "for_pairs"):
+            sent = model.for_pairs(rho_deg_list, requirement_list)
+        run_batches(todo, data, sent, args, scheduler, n_workers, save, part_spec)
     # strategies evaluated (and their parts written) per second of this stage, cluster
     # start included: the rate a user sees
     t_compute = time.perf_counter() - t_start
