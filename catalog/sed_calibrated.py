@@ -415,10 +415,17 @@ def neg_log_likelihood(theta, sample: FitSample) -> float:
     return val if np.isfinite(val) else float("inf")
 
 
+#: A Nelder-Mead restart that improves ln L by less than this ends the fit (far below
+#: any difference the data can tell apart; see :func:`fit_params`).
+CONVERGED_NLL = 1e-3
+#: At most this many Nelder-Mead runs per fit (after the BFGS run).
+MAX_RESTARTS = 12
+
+
 def fit_params(
     sample: FitSample, *, start=None, max_evals: int = 8000, fixed=DEFAULT_FIXED
 ) -> CalibratedParams:
-    """Maximum-likelihood parameters for ``sample`` (Nelder-Mead, restarted once).
+    """Maximum-likelihood parameters for ``sample`` (BFGS, then Nelder-Mead until converged).
 
     Parameters
     ----------
@@ -469,11 +476,21 @@ def fit_params(
     x = full[free]
     # fatol 1e-4 in ln L: far below any difference the data can tell apart.
     opts = {"maxiter": max_evals, "maxfev": max_evals, "xatol": 1e-4, "fatol": 1e-4}
-    best = None
-    for _ in range(2):  # a restart from the first optimum escapes a collapsed simplex
+    # The likelihood is a long curved ridge: Nelder-Mead alone collapses its simplex far
+    # from the optimum (two runs stopped 2.8 in ln L short on DustPedia), quasi-Newton
+    # steps (BFGS, numerical gradient) follow the ridge. Nelder-Mead then restarts from
+    # that optimum until a run no longer improves ln L by CONVERGED_NLL: it confirms the
+    # optimum, or moves on where the gradient steps stalled (e.g. on a scatter's floor).
+    best = minimize(nll, x, method="BFGS")
+    x, n_evals = best.x, int(best.nfev)
+    for _ in range(MAX_RESTARTS):
         res = minimize(nll, x, method="Nelder-Mead", options=opts)
-        x = res.x
-        best = res
+        n_evals += int(res.nfev)
+        improved = best.fun - res.fun > CONVERGED_NLL
+        if res.fun < best.fun:
+            x, best = res.x, res
+        if not improved:
+            break
     theta = full.copy()
     theta[free] = np.asarray(best.x, float)
     # Below the floor a scatter has no effect on the likelihood: store the floor.
@@ -483,7 +500,7 @@ def fit_params(
         "n_galaxies": len(sample),
         "n_measurements": int(good.sum()),
         "neg_log_likelihood": float(best.fun),
-        "n_evaluations": int(best.nfev),
+        "n_evaluations": n_evals,
         "n_excluded_non_thermal": n_non_thermal,
     }
     if fixed:

@@ -45,7 +45,7 @@ def main(argv=None) -> int:
         "galaxies with non-thermal 143 GHz emission (Planck_2100) not fitted",
         "source_url": spec.url,
         "source_sha256": spec.sha256,
-        "method": "maximum likelihood (Nelder-Mead from a fixed start, restarted once); per "
+        "method": "maximum likelihood (BFGS from a fixed start, then Nelder-Mead restarts until ln L improves by < 1e-3); per "
         "galaxy ln(measured/predicted) Gaussian with measurement errors, IRAS 60/100 um "
         "errors propagated through the model, intrinsic scatter (amplitude + per band); "
         "held at 0: " + ", ".join(cal.DEFAULT_FIXED),
