@@ -170,10 +170,12 @@ def _match_pscz(psc_df, pscz_df):
 
 #: The galaxy SED models ``build_catalog(sed=...)`` accepts.
 SED_MODELS: tuple[str, ...] = ("paper", "calibrated")
-#: The default galaxy SED model: the data-calibrated one, which predicts the measured
-#: Planck fluxes of held-out galaxies better than the 2003 model in every band and
-#: subset (docs/sed.md, section 6). Galactic sources keep the beta = 2.3 greybody.
-DEFAULT_SED = "calibrated"
+#: The default galaxy SED model: the 2003 two-component one. The data-calibrated model
+#: has medians far closer to the measured fluxes of held-out galaxies, but the rule for
+#: the default (better median *and* narrower spread in every band and 25 um subset) fails
+#: in one subset (docs/sed.md, section 6); ``sed="calibrated"`` selects it. Galactic
+#: sources keep the beta = 2.3 greybody.
+DEFAULT_SED = "paper"
 
 
 def _predict_fluxes(df, n_mc, seed, band, sed=DEFAULT_SED):
@@ -266,9 +268,9 @@ def build_catalog(
         sky is synthetic (``sky="synthetic"`` or the offline fallback of ``"auto"``);
         default the full 245,889. Recorded as ``provenance["synthetic_n_rows"]``. Ignored
         for IRAS and local inputs (recorded as None). For tests and quick looks.
-    sed : {"calibrated", "paper"}
-        Galaxy SED model (:data:`DEFAULT_SED`, the data-calibrated one, by default;
-        ``"paper"`` is the 2003 two-component model). Galactic sources always use the
+    sed : {"paper", "calibrated"}
+        Galaxy SED model (:data:`DEFAULT_SED`, the 2003 two-component model, by default;
+        ``"calibrated"`` is the data-calibrated one). Galactic sources always use the
         beta = 2.3 greybody. Recorded as ``provenance["sed"]``.
 
     Returns

@@ -34,11 +34,11 @@ def build_cmd(
         False, "--band/--no-band", help="Also compute colour-corrected band fluxes."
     ),
     sed: str = typer.Option(
-        "calibrated",
+        "paper",
         "--sed",
-        help="Galaxy SED model: 'calibrated' (fitted to measured Planck fluxes; see "
-        "'pointcal catalog validate --sed calibrated') or 'paper' (the 2003 two-component "
-        "model, as in the original study).",
+        help="Galaxy SED model: 'paper' (the 2003 two-component model, as in the "
+        "original study) or 'calibrated' (fitted to measured Planck fluxes; far closer "
+        "in median, see 'pointcal catalog validate --sed calibrated').",
     ),
     json_out: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout only."

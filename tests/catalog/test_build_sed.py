@@ -15,23 +15,23 @@ from catalog.sed_calibrated import load_params
 @pytest.fixture(scope="module")
 def both():
     kw = {"sky": "synthetic", "out_dir": None, "n_mc": 5, "n_rows": 3000, "seed": 7}
-    return build.build_catalog(**kw, sed="paper"), build.build_catalog(**kw)
+    # the default build (no sed=) and the calibrated one on request
+    return build.build_catalog(**kw), build.build_catalog(**kw, sed="calibrated")
 
 
-def test_paper_model_on_request_and_provenance_says_so(both):
+def test_default_build_is_the_paper_model_and_provenance_says_so(both):
     paper, _ = both
     g = paper.provenance["sed"]["galaxies"]
     assert g["model"] == "paper" and "20.9 K" in g["description"]
-    assert paper.summary["sed_model"] == "paper"
+    assert paper.summary["sed_model"] == build.DEFAULT_SED == "paper"
     models = set(paper.catalog["sed_model"])
     assert "calibrated" not in models and "two_component" in models
     json.dumps(paper.provenance)
 
 
-def test_default_build_uses_the_calibrated_model_for_galaxies_only(both):
-    # the fixture's second build gives no sed=: the default is the calibrated model
+def test_calibrated_build_uses_the_calibrated_model_for_galaxies_only(both):
     paper, cal = both
-    assert cal.summary["sed_model"] == build.DEFAULT_SED == "calibrated"
+    assert cal.summary["sed_model"] == "calibrated"
     g = cal.provenance["sed"]["galaxies"]
     assert g["model"] == "calibrated" and g["params"] == load_params().as_dict()
     assert len(g["source_sha256"]) == 64

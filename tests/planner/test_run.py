@@ -52,9 +52,9 @@ def test_end_to_end_outputs(first_run):
     )
     assert 0 < info["catalog"]["n_sources"] < N_ROWS
     # the plan says which galaxy SED model the catalogue's fluxes came from
-    assert prov["galaxy_sed_model"] == "calibrated"
+    assert prov["galaxy_sed_model"] == "paper"
     assert (
-        '<th>galaxy sed model</th><td class="l">calibrated</td>'
+        '<th>galaxy sed model</th><td class="l">paper</td>'
         in (out / "report.html").read_text()
     )
     assert (root / "catalogs" / "calibrators.parquet").is_file()
