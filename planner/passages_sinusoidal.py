@@ -50,6 +50,18 @@ SOURCES_PER_CHUNK = 1 << 16
 TAIL_SOURCES = 512
 
 
+def _dot_at(zx, zy, zz, k, px, py, pz):
+    """``p . z_k`` per source from the rings' coordinate columns (in place: few temporaries)."""
+    f = np.take(zx, k) * px
+    t = np.take(zy, k)
+    t *= py
+    f += t
+    t = np.take(zz, k)
+    t *= pz
+    f += t
+    return f
+
+
 def stepped_runs(P, Z, c_lo: float, c_hi: float):
     """Runs ``(src, first, last, f_first, f_last)`` of any trajectory, by stepping.
 
@@ -87,20 +99,9 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
             # takes them, whole
             break
         # k <= K - 2: both rings exist
-        f0 = np.take(zx, k) * px
-        t = np.take(zy, k)
-        t *= py
-        f0 += t
-        t = np.take(zz, k)
-        t *= pz
-        f0 += t
-        f1 = np.take(zx1, k) * px
-        t = np.take(zy1, k)
-        t *= py
-        f1 += t
-        t = np.take(zz1, k)
-        t *= pz
-        f1 += t
+        f0 = _dot_at(zx, zy, zz, k, px, py, pz)
+        f1 = _dot_at(zx1, zy1, zz1, k, px, py, pz)
+        t = np.empty_like(f1)  # work buffer of the step bound below
         in0 = (f0 >= c_lo) & (f0 <= c_hi)
         # zone of ring k + 1: 0 below the band, 1 inside, 2 above
         z1 = (f1 >= c_lo).view(np.int8) + (f1 > c_hi).view(np.int8)

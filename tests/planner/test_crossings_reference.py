@@ -255,6 +255,21 @@ def test_no_usable_source_gives_an_empty_table(inst):
         assert len(out) == 0 and list(out.columns) == cx.OUTPUT_COLUMNS
 
 
+def _ecliptic_against_general_steps(P, Z, lon0, dlon, c_lo, c_hi, target):
+    """The closed form's passages, checked against the general run, best-ring and pair steps."""
+    out = passages.ecliptic_passages(P, Z, lon0, dlon, c_lo, c_hi, target)
+    src, first, last, best, d, ring2, bracketed = out
+    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
+    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
+    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
+    np.testing.assert_array_equal(best, best_ref)
+    np.testing.assert_array_equal(d, d_ref)
+    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
+    np.testing.assert_array_equal(ring2, ring2_ref)
+    np.testing.assert_array_equal(bracketed, br_ref)
+    return out
+
+
 @pytest.mark.parametrize(
     "strat", [Ecliptic(start_lon_deg=33.0), Ecliptic(start_lon_deg=200.0, rate_deg_per_day=-0.9856)]
 )
@@ -275,17 +290,9 @@ def test_ecliptic_shortcut_equals_the_general_runs_best_rings_and_pairs(strat):
     c_lo, c_hi = passages.band(target, reach)
     lon0 = np.radians(strat.params["start_lon_deg"])
     dlon = np.radians(strat.params["rate_deg_per_day"] / 24.0)
-    src, first, last, best, d, ring2, bracketed = passages.ecliptic_passages(
+    src, first, last, best, d, ring2, bracketed = _ecliptic_against_general_steps(
         P, Z, lon0, dlon, c_lo, c_hi, target
     )
-    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
-    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
-    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
-    np.testing.assert_array_equal(best, best_ref)
-    np.testing.assert_array_equal(d, d_ref)
-    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
-    np.testing.assert_array_equal(ring2, ring2_ref)
-    np.testing.assert_array_equal(bracketed, br_ref)
     # both kinds of passage are in the sample: merged grazing runs and cut ones
     assert (last - first + 1 > 60).sum() > 5 and (~bracketed).sum() > 5
     assert first.min() == 0 and last.max() == len(Z) - 1
@@ -315,17 +322,9 @@ def test_ecliptic_pair_order_too_close_to_call_from_f(frac):
     rho, tau, gmin = passages._pair_order_bounds(c_lo, c_hi)
     unsure = (np.minimum(g0, g1) * rho + tau >= np.maximum(g0, g1)) | (np.minimum(g0, g1) <= gmin)
     assert unsure.mean() > 0.9 if frac != 0.25 else not unsure.any()
-    src, first, last, best, d, ring2, bracketed = passages.ecliptic_passages(
+    src, first, last, best, d, ring2, bracketed = _ecliptic_against_general_steps(
         P, Z, lon0, dlon, c_lo, c_hi, target
     )
-    runs = passages.ecliptic_runs(P, Z, lon0, dlon, c_lo, c_hi)
-    np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
-    best_ref, d_ref = passages.best_rings(P, Z, *runs, target, c_lo, c_hi)
-    np.testing.assert_array_equal(best, best_ref)
-    np.testing.assert_array_equal(d, d_ref)
-    ring2_ref, br_ref = passages.pair_rings(P, Z, src, best_ref, d_ref, target)
-    np.testing.assert_array_equal(ring2, ring2_ref)
-    np.testing.assert_array_equal(bracketed, br_ref)
     # every constructed root is in a passage, at ring k or k + 1
     at = np.isin(best, np.concatenate([k, k + 1]))
     assert at.sum() >= n
