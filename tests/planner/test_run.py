@@ -53,10 +53,7 @@ def test_end_to_end_outputs(first_run):
     assert 0 < info["catalog"]["n_sources"] < N_ROWS
     # the plan says which galaxy SED model the catalogue's fluxes came from
     assert prov["galaxy_sed_model"] == "paper"
-    assert (
-        '<th>galaxy sed model</th><td class="l">paper</td>'
-        in (out / "report.html").read_text()
-    )
+    assert '<th>galaxy sed model</th><td class="l">paper</td>' in (out / "report.html").read_text()
     assert (root / "catalogs" / "calibrators.parquet").is_file()
     assert json.loads((root / "reports" / "run.json").read_text())["total"] == info["total"]
     assert "SYNTHETIC SKY" in (out / "report.html").read_text()
@@ -145,19 +142,23 @@ def test_catalogue_match_rules(first_run, tmp_path):
     pd.DataFrame({"name": ["a"]}).to_parquet(plain)
     ok, why = run._catalog_matches(plain, "auto")
     assert ok is False and "provenance" in why
-    # a catalogue whose galaxies were predicted with the 2003 model is rebuilt
+    # a catalogue whose galaxies were predicted with another model than the default is
+    # rebuilt
     import pyarrow.parquet as pq
+
+    from catalog.build import DEFAULT_SED, SED_MODELS
 
     table = pq.read_table(cat)
     meta = dict(table.schema.metadata)
     prov = json.loads(meta[b"pointcal"])
-    assert prov["sed"]["galaxies"]["model"] == "calibrated"
-    prov["sed"]["galaxies"]["model"] = "paper"
+    assert prov["sed"]["galaxies"]["model"] == DEFAULT_SED
+    other = next(m for m in SED_MODELS if m != DEFAULT_SED)
+    prov["sed"]["galaxies"]["model"] = other
     meta[b"pointcal"] = json.dumps(prov).encode()
-    old = tmp_path / "paper.parquet"
+    old = tmp_path / f"{other}.parquet"
     pq.write_table(table.replace_schema_metadata(meta), old)
     ok, why = run._catalog_matches(old, "auto", N_ROWS)
-    assert ok is False and "paper-model galaxy fluxes" in why
+    assert ok is False and f"{other}-model galaxy fluxes" in why
 
 
 def test_bad_sky(tmp_path, capsys):
