@@ -95,9 +95,9 @@ def test_wiring_with_fakes(fakes, small_sky, tmp_path):
     assert s["cuts"][-1]["kept_cumulative"] == s["selected"]
     assert s["rows_read"] == len(psc) and s["sky"] == "synthetic" and s["synthetic"]
     assert s["sed"]["s25_upper_limit_treated"] == 3
-    # the default galaxy model is the calibrated one, and the provenance says so
-    assert fakes["sed"] == "calibrated"
-    assert res.provenance["sed"]["galaxies"]["model"] == "calibrated"
+    # the default galaxy model is the 2003 one, and the provenance says so
+    assert fakes["sed"] == "paper"
+    assert res.provenance["sed"]["galaxies"]["model"] == "paper"
     assert res.provenance["sed"]["galactic"]["beta"] == 2.3
     # schema order: the stable head, then SNRs, then extras
     head = [c for c in SCHEMA_HEAD if c in fl.columns]
