@@ -117,6 +117,36 @@ def _phase_frame(z1, z2):
     return geometry.ring_frame(z1, z2)
 
 
+def _pair_geometry(Z):
+    """Phase frame ``(n, e1)`` and angle (rad) of every pair of consecutive rings.
+
+    The floats of :func:`_phase_frame` and :func:`planner.geometry.angle_between_rad` on
+    ``(Z[:-1], Z[1:])`` (the same operations in the same order), with the cross product
+    ``z1 x z2`` formed once, column by column: the sweep pays this once per strategy.
+    """
+    z1, z2 = Z[:-1], Z[1:]
+    ax, ay, az = z1[:, 0], z1[:, 1], z1[:, 2]
+    bx, by, bz = z2[:, 0], z2[:, 1], z2[:, 2]
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
+    cn = np.sqrt(cx * cx + cy * cy + cz * cz)
+    step = np.arctan2(cn, ax * bx + ay * by + az * bz)
+    if np.any(cn < 1e-15):  # identical axes: the fallback plane of _phase_frame
+        n, e1 = _phase_frame(z1, z2)
+        return n, e1, step
+    n = np.empty_like(z1)
+    np.divide(cx, cn, out=n[:, 0])
+    np.divide(cy, cn, out=n[:, 1])
+    np.divide(cz, cn, out=n[:, 2])
+    nx, ny, nz = n[:, 0], n[:, 1], n[:, 2]
+    e1 = np.empty_like(z1)
+    e1[:, 0] = ay * nz - az * ny
+    e1[:, 1] = az * nx - ax * nz
+    e1[:, 2] = ax * ny - ay * nx
+    return n, e1, step
+
+
 def _take_column(series: pd.Series, idx):
     """Rows ``idx`` of a column, kept in its own array type (Arrow strings stay Arrow)."""
     if isinstance(series.dtype, np.dtype):
@@ -337,11 +367,11 @@ def mission_rings(t_days, Z) -> dict:
     gathered, not once per passage.
     """
     t = np.asarray(t_days, float)
-    n_pair, e1_pair = _phase_frame(Z[:-1], Z[1:])
+    n_pair, e1_pair, step_rad = _pair_geometry(Z)
     rings = {
         "n": n_pair,
         "e1": e1_pair,
-        "step_arcmin": _angle(Z[:-1], Z[1:]) / ARCMIN,
+        "step_arcmin": step_rad / ARCMIN,
         "time_days": t,
         "week": np.floor(t / 7.0).astype(np.int64),
     }

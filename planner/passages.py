@@ -96,11 +96,16 @@ def _second_differences_of(Z):
     kap = np.zeros(K)
     eps = np.zeros(K)
     if K >= 3:
-        u = Z[2:] - 2.0 * Z[1:-1] + Z[:-2]
-        dd[1:-1] = np.linalg.norm(u, axis=1)
-        k = np.einsum("ij,ij->i", u, Z[1:-1])
-        kap[1:-1] = np.abs(k)
-        eps[1:-1] = np.linalg.norm(u - k[:, None] * Z[1:-1], axis=1)
+        # column by column (three 1-D arrays, not (K, 3) reductions): a per-strategy cost
+        ux, uy, uz = (Z[2:, i] - 2.0 * Z[1:-1, i] + Z[:-2, i] for i in range(3))
+        zx, zy, zz = Z[1:-1, 0], Z[1:-1, 1], Z[1:-1, 2]
+        np.sqrt(ux * ux + uy * uy + uz * uz, out=dd[1:-1])
+        k = ux * zx + uy * zy + uz * zz
+        np.abs(k, out=kap[1:-1])
+        ux -= k * zx
+        uy -= k * zy
+        uz -= k * zz
+        np.sqrt(ux * ux + uy * uy + uz * uz, out=eps[1:-1])
     return dd, kap, eps
 
 

@@ -48,6 +48,8 @@ SOURCES_PER_CHUNK = 1 << 16
 #: The stepping stops when fewer sources than this (or a sixteenth of them) are left; the
 #: coarse-sample search finds their runs.
 TAIL_SOURCES = 512
+MIN_TAIL = 32
+TAIL_DIV = 16
 
 
 def _dot_at(zx, zy, zz, k, px, py, pz):
@@ -91,7 +93,7 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
     k = np.zeros(n, np.int64)
     prev = np.zeros(n, bool)  # the band test of the last ring before k (none: out)
     ss, sr, sf, es, er = [], [], [], [], []
-    tail = max(32, min(TAIL_SOURCES, n // 16))
+    tail = max(MIN_TAIL, min(TAIL_SOURCES, n // TAIL_DIV))
     while len(idx):
         if len(idx) < tail:
             # the few slow sources left (long grazing or polar passages) would make each

@@ -23,6 +23,7 @@ longitude and :meth:`ScanningStrategy.at_start` returns the strategy started the
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib
 import importlib.util
@@ -298,6 +299,38 @@ class Ecliptic(ScanningStrategy):
         """Spin-axis unit vectors ``(N, 3)`` (ecliptic cartesian) at ``t_days``."""
         lon = self._lon_rad(t_days)
         return lonlat_to_vec(lon, self._lat_rad(lon))
+
+    def ring_axes(self, mission_days: float = MISSION_DAYS) -> np.ndarray:
+        """Spin axes of every ring of the mission, ``(K, 3)`` (unit by construction).
+
+        The same floats as ``spin_axis(ring_times_days(mission_days))``; the longitude's
+        cosine and sine are shared by every strategy with the same drift (a sweep varies
+        the latitude only), so they are computed once.
+        """
+        cls = type(self)
+        if cls.spin_axis is not Ecliptic.spin_axis or cls._lon_rad is not Ecliptic._lon_rad:
+            return super().ring_axes(mission_days)  # a subclass with its own trajectory
+        p = self.params
+        lon, cos_lon, sin_lon = _longitude_terms(
+            float(p["start_lon_deg"]),
+            float(p["rate_deg_per_day"]),
+            self.ring_hours,
+            float(mission_days),
+        )
+        lat = self._lat_rad(lon)
+        cl = np.cos(lat)
+        return np.stack([cl * cos_lon, cl * sin_lon, np.sin(lat)], axis=-1)
+
+
+@functools.lru_cache(maxsize=8)
+def _longitude_terms(start_lon_deg, rate_deg_per_day, ring_hours, mission_days):
+    """``(lon, cos lon, sin lon)`` of the rings of an ecliptic drift (read-only, cached)."""
+    t = ring_times_days(mission_days, ring_hours)
+    lon = np.deg2rad(start_lon_deg + rate_deg_per_day * t)
+    out = (lon, np.cos(lon), np.sin(lon))
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 class Sinusoidal(Ecliptic):

@@ -364,19 +364,17 @@ class UsabilityModel:
         with np.errstate(divide="ignore"):
             logs = np.log(np.where(snr > 0, snr, 1e-300))
 
-        out[:] = self._bilinear_many(self._axes, self._interp.values, logs, psi, rho, req)
+        table = self._cached_pair_table("nominal", self._axes, self._interp.values, rho, req)
+        out[:] = self._bilinear_pairs(self._axes, table, logs, psi)
         if np.any(wide):
             g = self._gap_axis
             lw, gw = logs[wide], gap[wide]
-            table = self._gap_interp.values
-            p_w = self._bilinear_many(self._gap_axes, table, lw, gw, rho, req)
+            gax = self._gap_axes
+            table = self._cached_pair_table("gap", gax, self._gap_interp.values, rho, req)
+            p_w = self._bilinear_pairs(gax, table, lw, gw)
             if g.size >= 2:
-                p_last = self._bilinear_many(
-                    self._gap_axes, table, lw, np.full_like(gw, g[-1]), rho, req
-                )
-                p_prev = self._bilinear_many(
-                    self._gap_axes, table, lw, np.full_like(gw, g[-2]), rho, req
-                )
+                p_last = self._bilinear_pairs(gax, table, lw, np.full_like(gw, g[-1]))
+                p_prev = self._bilinear_pairs(gax, table, lw, np.full_like(gw, g[-2]))
                 slope = (p_last - p_prev) / (g[-1] - g[-2])
                 extra = np.clip(p_last + slope * (gw - g[-1]), 0.0, p_last)
                 p_w = np.where(gw > g[-1], extra, p_w)
@@ -443,27 +441,60 @@ class UsabilityModel:
     @classmethod
     def _bilinear_many(cls, axes, values, logs, second, rho, req) -> np.ndarray:
         """The 4-D table at (logs, second) per passage x (rho, req) pairs: (R, Q, N)."""
+        return cls._bilinear_pairs(axes, cls._pair_table(axes, values, rho, req), logs, second)
+
+    @classmethod
+    def _pair_table(cls, axes, values, rho, req) -> np.ndarray:
+        """The table reduced to the (rho, req) pairs: ``(n_snr * n_second, R, Q)``, C order.
+
+        Multilinear interpolation is a tensor product, so the roll and requirement axes are
+        interpolated first, once for all passages; the rows are the (SNR, second) nodes, so
+        a passage's corner is one contiguous gather of all its pairs.
+        """
         ir, tr = cls._cell(axes[2], rho)
         iq, tq = cls._cell(axes[3], req)
-        # reduce the table to the (rho, req) pairs first: (R, Q, n_snr, n_second)
-        v = values.transpose(2, 3, 0, 1)
+        v = values.transpose(2, 3, 0, 1)  # (roll, requirement, snr, second)
         a, b = (1.0 - tr)[:, None, None, None], tr[:, None, None, None]
         c, d = (1.0 - tq)[None, :, None, None], tq[None, :, None, None]
         # one gather per corner straight to (R, Q, ...): indexing the roll first would copy
         # the whole table at each roll (~10 MB for the default grid) four times per call
         r0, r1, q0, q1 = ir[:, None], ir[:, None] + 1, iq[None, :], iq[None, :] + 1
         red = a * c * v[r0, q0] + a * d * v[r0, q1] + b * c * v[r1, q0] + b * d * v[r1, q1]
+        out = np.ascontiguousarray(red.reshape(red.shape[0], red.shape[1], -1).transpose(2, 0, 1))
+        out.flags.writeable = False
+        return out
+
+    @classmethod
+    def _bilinear_pairs(cls, axes, table, logs, second) -> np.ndarray:
+        """:meth:`_bilinear_many` from a :meth:`_pair_table`: (R, Q, N)."""
         i0, t0 = cls._cell(axes[0], logs)
         i1, t1 = cls._cell(axes[1], second)
-        n1 = red.shape[-1]
-        flat = red.reshape(red.shape[0], red.shape[1], -1)
+        n1 = axes[1].size
         k = i0 * n1 + i1
-        return (
-            (1.0 - t0) * (1.0 - t1) * flat[:, :, k]
-            + (1.0 - t0) * t1 * flat[:, :, k + 1]
-            + t0 * (1.0 - t1) * flat[:, :, k + n1]
-            + t0 * t1 * flat[:, :, k + n1 + 1]
-        )
+        u0, u1 = 1.0 - t0, 1.0 - t1
+        # the weights' products in the order of the four-term sum below (same floats)
+        out = np.take(table, k, axis=0) * (u0 * u1)[:, None, None]
+        out += np.take(table, k + 1, axis=0) * (u0 * t1)[:, None, None]
+        out += np.take(table, k + n1, axis=0) * (t0 * u1)[:, None, None]
+        out += np.take(table, k + n1 + 1, axis=0) * (t0 * t1)[:, None, None]
+        return out.transpose(1, 2, 0)
+
+    def _cached_pair_table(self, which: str, axes, values, rho, req) -> np.ndarray:
+        """:meth:`_pair_table`, kept for the last few (rho, req) lists (a sweep asks for the
+        same ones for every strategy)."""
+        cache = self.__dict__.setdefault("_pair_tables", {})
+        key = (which, rho.tobytes(), req.tobytes())
+        hit = cache.get(key)
+        if hit is None:
+            if len(cache) >= 8:
+                cache.clear()
+            hit = cache[key] = self._pair_table(axes, values, rho, req)
+        return hit
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("_pair_tables", None)  # derived: not worth pickling to a worker
+        return state
 
     def gap_ratio(self, psi_deg, step_arcmin) -> np.ndarray:
         """Cross-scan gap of a crossing over the model's widest gap: ``(s/s0) |cos psi|``."""

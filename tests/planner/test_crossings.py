@@ -270,3 +270,22 @@ def test_coordinates_added_once_give_the_same_crossings(inst):
     pd.testing.assert_frame_equal(
         cx.compute_crossings(full, "ecliptic", inst), cx.compute_crossings(cat, "ecliptic", inst)
     )
+
+
+@pytest.mark.parametrize(
+    "z",
+    [
+        Sinusoidal(amplitude_deg=9.0, periods=3.0, phase_deg=40.0).ring_axes(20.0),
+        # a stationary stretch: identical consecutive axes take the fallback plane
+        np.repeat(Ecliptic().ring_axes(2.0), 2, axis=0),
+    ],
+)
+def test_ring_pair_geometry_is_the_phase_frame_and_the_angle(z):
+    from planner import geometry
+
+    n, e1, step = cx._pair_geometry(z)
+    n0, e10 = cx._phase_frame(z[:-1], z[1:])
+    assert np.array_equal(n, n0) and np.array_equal(e1, e10)
+    assert np.array_equal(step, geometry.angle_between_rad(z[:-1], z[1:]))
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0)
+    np.testing.assert_allclose(np.sum(n * z[:-1], axis=1), 0.0, atol=1e-12)

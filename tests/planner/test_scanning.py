@@ -73,6 +73,38 @@ def test_sinusoidal_zero_amplitude_is_ecliptic_bit_for_bit():
     assert np.array_equal(e, s)
 
 
+@pytest.mark.parametrize(
+    "strategy",
+    [
+        Ecliptic(start_lon_deg=12.5),
+        Ecliptic(rate_deg_per_day=-0.9, ring_hours=0.5),
+        Sinusoidal(amplitude_deg=7.0, periods=2.0, phase_deg=30.0, start_lon_deg=200.0),
+    ],
+)
+@pytest.mark.parametrize("mission_days", [YEAR, 30.0, 4 * YEAR])
+def test_ring_axes_are_the_spin_axis_at_the_ring_times(strategy, mission_days):
+    # the built-in strategies share the longitude terms between calls: the same floats
+    # as the trajectory evaluated at the ring times, every time, and unit vectors
+    t = strategy.ring_times_days(mission_days)
+    for _ in range(2):
+        z = strategy.ring_axes(mission_days)
+        assert np.array_equal(z, strategy.spin_axis(t))
+        z[:] = 0.0  # a caller may scribble on its copy: the next call is unaffected
+    np.testing.assert_allclose(np.linalg.norm(strategy.ring_axes(mission_days), axis=1), 1.0)
+
+
+def test_a_subclass_with_its_own_trajectory_keeps_it_in_ring_axes():
+    class Tilted(Sinusoidal):
+        def spin_axis(self, t_days):
+            z = super().spin_axis(t_days)
+            return np.stack([z[:, 0], z[:, 2], -z[:, 1]], axis=-1)
+
+    s = Tilted(amplitude_deg=5.0, periods=1.0)
+    t = s.ring_times_days(30.0)
+    assert np.array_equal(s.ring_axes(30.0), s.spin_axis(t))
+    assert not np.allclose(s.ring_axes(30.0), Sinusoidal(5.0, 1.0).ring_axes(30.0))
+
+
 def test_sinusoidal_steps_exceed_the_ecliptic_step():
     z = Sinusoidal(amplitude_deg=10, periods=4).ring_axes(YEAR)
     step = np.degrees(np.arccos(np.clip(np.sum(z[1:] * z[:-1], axis=1), -1, 1))) * 60

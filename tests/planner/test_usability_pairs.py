@@ -81,3 +81,28 @@ def test_values_it_was_not_made_for_are_outside_its_grid():
         small.evaluate_many([100.0], [30.0], [3.0], [4.4])
     with pytest.raises(OutsideGridError):
         m.for_pairs([9.0], [4.4])  # outside the model itself: refused at once
+
+
+def test_the_reduced_tables_are_kept_per_roll_and_requirement_list():
+    # evaluate_many keeps the table reduced to the asked (roll, requirement) pairs: a second
+    # call, another list in between and a pickled copy all give the first call's values,
+    # and each one equals the one-pair call
+    m = random_model()
+    rng = np.random.default_rng(3)
+    n = 5000
+    snr = np.exp(rng.uniform(np.log(2.0), np.log(9000.0), n))
+    psi = rng.uniform(0.0, 90.0, n)
+    step = rng.uniform(0.5, 8.0, n)
+    a = ([-1.0, 0.0, 2.0], [4.4, 3.0])
+    b = ([0.7], [9.3, 1.1])
+    first = m.evaluate_many(snr, psi, *a, step_arcmin=step)
+    other = m.evaluate_many(snr, psi, *b, step_arcmin=step)
+    np.testing.assert_array_equal(m.evaluate_many(snr, psi, *a, step_arcmin=step), first)
+    copy = pickle.loads(pickle.dumps(m))
+    assert "_pair_tables" not in copy.__dict__
+    np.testing.assert_array_equal(copy.evaluate_many(snr, psi, *a, step_arcmin=step), first)
+    for (rhos, reqs), got in ((a, first), (b, other)):
+        for i, r in enumerate(rhos):
+            for j, q in enumerate(reqs):
+                want = m(snr, psi, r, requirement_arcmin=q, step_arcmin=step)
+                np.testing.assert_allclose(got[i, j], want, rtol=0, atol=1e-12)
