@@ -48,7 +48,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from catalog.atomic import atomic_path
 from catalog.errors import InputError
@@ -183,7 +182,7 @@ class UsabilityModel:
         )
 
     def _build_interp(self) -> None:
-        self._axes, self._interp = self._make_interp(self.psi_deg, self.grid)
+        self._axes, self._table = self._make_table(self.psi_deg, self.grid)
         # gap-ratio axis beyond the nominal table: its first phase column (the widest
         # nominal gap, ratio cos(psi_1)), then the wide-gap nodes
         c0 = float(np.cos(np.radians(self.psi_deg[0])))
@@ -201,9 +200,11 @@ class UsabilityModel:
                 ratios = np.array([cg[k], c0])
                 table = np.concatenate([self.grid[:, k : k + 1], self.grid[:, :1]], axis=1)
         self._gap_axis = ratios
-        self._gap_axes, self._gap_interp = self._make_interp(ratios, table)
+        self._gap_axes, self._gap_table = self._make_table(ratios, table)
 
-    def _make_interp(self, second_axis, table):
+    def _make_table(self, second_axis, table):
+        """``(axes, table)`` of the linear interpolation in (log SNR, second axis, roll,
+        requirement)."""
         logs = np.log(self.snr)
         # anchor P_use = 0 at the detection threshold below the lowest SNR node
         if self.snr[0] > self.detect_sigma:
@@ -215,7 +216,24 @@ class UsabilityModel:
             if ax.size == 1:
                 axes[i] = np.array([ax[0], ax[0] + 1.0])
                 table = np.concatenate([table, table], axis=i)
-        return axes, RegularGridInterpolator(axes, table, method="linear")
+        return axes, np.ascontiguousarray(table, dtype=float)
+
+    def _interpolator(self, which: str):
+        """scipy's linear interpolator of the ``"nominal"`` or ``"gap"`` table, built on
+        first use: :meth:`evaluate_many` does without it, so a sweep's workers never import
+        scipy.interpolate (about a second of CPU each)."""
+        cache = self.__dict__.setdefault("_interpolators", {})
+        hit = cache.get(which)
+        if hit is None:
+            from scipy.interpolate import RegularGridInterpolator  # noqa: PLC0415
+
+            axes, table = (
+                (self._axes, self._table)
+                if which == "nominal"
+                else (self._gap_axes, self._gap_table)
+            )
+            hit = cache[which] = RegularGridInterpolator(axes, table, method="linear")
+        return hit
 
     # -- evaluation --------------------------------------------------------------------
     def __call__(self, snr, psi_deg, rho_deg, *, requirement_arcmin=None, step_arcmin=None):
@@ -283,15 +301,16 @@ class UsabilityModel:
             )
             return interp(pts.reshape(-1, 4)).reshape(snr.shape)
 
-        out = ev(self._axes, self._interp, psi)
+        out = ev(self._axes, self._interpolator("nominal"), psi)
         if np.any(wide):
             g = self._gap_axis
-            p_w = ev(self._gap_axes, self._gap_interp, gap)
+            gap_interp = self._interpolator("gap")
+            p_w = ev(self._gap_axes, gap_interp, gap)
             if g.size >= 2:
                 # beyond the widest simulated gap: linear extrapolation of the last two
                 # nodes, never above the widest node's value
-                p_last = ev(self._gap_axes, self._gap_interp, np.full_like(gap, g[-1]))
-                p_prev = ev(self._gap_axes, self._gap_interp, np.full_like(gap, g[-2]))
+                p_last = ev(self._gap_axes, gap_interp, np.full_like(gap, g[-1]))
+                p_prev = ev(self._gap_axes, gap_interp, np.full_like(gap, g[-2]))
                 slope = (p_last - p_prev) / (g[-1] - g[-2])
                 extra = np.clip(p_last + slope * (gap - g[-1]), 0.0, p_last)
                 p_w = np.where(gap > g[-1], extra, p_w)
@@ -364,13 +383,13 @@ class UsabilityModel:
         with np.errstate(divide="ignore"):
             logs = np.log(np.where(snr > 0, snr, 1e-300))
 
-        table = self._cached_pair_table("nominal", self._axes, self._interp.values, rho, req)
+        table = self._cached_pair_table("nominal", self._axes, self._table, rho, req)
         out[:] = self._bilinear_pairs(self._axes, table, logs, psi)
         if np.any(wide):
             g = self._gap_axis
             lw, gw = logs[wide], gap[wide]
             gax = self._gap_axes
-            table = self._cached_pair_table("gap", gax, self._gap_interp.values, rho, req)
+            table = self._cached_pair_table("gap", gax, self._gap_table, rho, req)
             p_w = self._bilinear_pairs(gax, table, lw, gw)
             if g.size >= 2:
                 p_last = self._bilinear_pairs(gax, table, lw, np.full_like(gw, g[-1]))
@@ -493,7 +512,9 @@ class UsabilityModel:
 
     def __getstate__(self):
         state = dict(self.__dict__)
-        state.pop("_pair_tables", None)  # derived: not worth pickling to a worker
+        # derived on demand: not worth pickling to a worker
+        state.pop("_pair_tables", None)
+        state.pop("_interpolators", None)
         return state
 
     def gap_ratio(self, psi_deg, step_arcmin) -> np.ndarray:

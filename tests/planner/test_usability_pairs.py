@@ -106,3 +106,27 @@ def test_the_reduced_tables_are_kept_per_roll_and_requirement_list():
             for j, q in enumerate(reqs):
                 want = m(snr, psi, r, requirement_arcmin=q, step_arcmin=step)
                 np.testing.assert_allclose(got[i, j], want, rtol=0, atol=1e-12)
+
+
+def test_a_pickled_model_evaluates_many_without_scipy_interpolate():
+    # a sweep's worker unpickles the model and calls evaluate_many only: scipy.interpolate
+    # (about a second of imports per worker) is built on first use by __call__ alone
+    import subprocess
+    import sys
+
+    m = random_model()
+    want = m.evaluate_many([50.0, 7.0, 900.0], [10.0, 30.0, 80.0], [0.0], [4.4])
+    code = (
+        "import pickle, sys\n"
+        "m = pickle.loads(sys.stdin.buffer.read())\n"
+        "p = m.evaluate_many([50.0, 7.0, 900.0], [10.0, 30.0, 80.0], [0.0], [4.4])\n"
+        "sys.stdout.write(repr(p.tolist()) + '|' + str('scipy.interpolate' in sys.modules))\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], input=pickle.dumps(m), capture_output=True, check=True
+    ).stdout.decode()
+    values, imported = out.split("|")
+    assert imported == "False"
+    np.testing.assert_array_equal(np.array(eval(values)), want)  # noqa: S307 - our own repr
+    # and __call__ still agrees (it builds the interpolator)
+    np.testing.assert_allclose(m([50.0, 7.0, 900.0], [10.0, 30.0, 80.0], 0.0)[None, None], want)
