@@ -263,6 +263,18 @@ def _ecliptic_motion(strategy, Z):
     return float(np.deg2rad(float(p["start_lon_deg"]))), float(dlon)
 
 
+def _sinusoidal_motion(strategy):
+    """``(lon0_rad, dlon_rad per ring, amplitude_rad)`` of the built-in sinusoidal strategy
+    (its longitude is the ecliptic drift's), or None when the drift is too slow for the
+    closed form of :func:`_ecliptic_motion`."""
+    p = strategy.params
+    dlon = np.deg2rad(float(p["rate_deg_per_day"]) * strategy.ring_hours / 24.0)
+    if abs(dlon) < 3e-5:
+        return None
+    amplitude = float(np.deg2rad(float(p["amplitude_deg"])))
+    return float(np.deg2rad(float(p["start_lon_deg"]))), float(dlon), amplitude
+
+
 def find_passages(
     P, Z, target_rad, reach_rad, *, strategy=None, coarse_rings=None, progress=None, task=None
 ):
@@ -341,7 +353,7 @@ def find_passages_and_pairs(
         # a stepped search along the trajectory: a few ring evaluations per passage
         # instead of coarse samples of the whole mission (planner.passages_sinusoidal)
         src, first, last, ring, d, ring2, bracketed = passages_sinusoidal.stepped_passages(
-            P, Z, c_lo, c_hi, target_rad
+            P, Z, c_lo, c_hi, target_rad, _sinusoidal_motion(strategy)
         )
         if progress is not None:
             progress.advance(task, len(P))

@@ -126,6 +126,59 @@ def _merge_touching(src, start, end, f_start, f_end):
 # --------------------------------------------------------------------------------------
 # runs: ecliptic closed form
 # --------------------------------------------------------------------------------------
+def arc_rings(lam, a_in, a_out, K: int, lon0_rad: float, dlon_rad: float):
+    """Ring intervals where a longitude drift ``lon0 + k dlon`` lies within
+    ``[a_in, a_out]`` (rad) of each source's longitude ``lam``, on either side.
+
+    Returns ``(row, side, centre, k0, k1)`` per arc holding at least one ring of
+    ``[0, K - 1]``, in ring order per source (``row`` indexes ``lam``): ``k0, k1`` its first
+    and last ring (a margin of the closed form's rounding wider), ``side`` 0 before the
+    drift passes the longitude, 1 after, ``centre`` the fractional ring of that passage.
+    """
+    lam = np.asarray(lam, dtype=np.float64)
+    # Ring-index coordinates: the spin axis passes the source's longitude at the rings
+    # u + m R (any integer m, R rings per revolution), and the band is the two arcs
+    # u + m R -/+ [a_in, a_out] / |dlon| around each (f depends on |dlam| alone, so the
+    # direction of the drift does not matter).  Arc j = 2 m + side (side 0 before the
+    # passage of the longitude, 1 after) is in ring order.
+    step = abs(dlon_rad)
+    inv = 1.0 / step
+    R = 2.0 * np.pi * inv
+    u = (lam - float(np.mod(lon0_rad, 2.0 * np.pi))) * (1.0 / dlon_rad)
+    eps = _EDGE_EPS_RAD * inv
+    ao, ai = a_out * inv, a_in * inv
+    # per source the arcs that can hold a ring of [0, K - 1]: from the first whose end
+    # reaches ring 0 to the last whose start is before ring K - 1 (a superset: an arc
+    # without a ring is dropped below)
+    m_lo = np.ceil((-ao - eps - u) * (1.0 / R) - 1e-9)
+    j_lo = 2.0 * m_lo + (u + m_lo * R - ai + eps < -1e-6)
+    m_hi = np.floor((K - 1.0 + ao + eps - u) * (1.0 / R) + 1e-9)
+    j_hi = 2.0 * m_hi + (u + m_hi * R + ai - eps <= K - 1.0 + 1e-6)
+    count = np.maximum(j_hi - j_lo, -1.0).astype(np.int64) + 1
+    row = np.repeat(np.arange(len(lam)), count)
+    start = np.cumsum(count) - count
+    j = np.arange(len(row)) - np.repeat(start - j_lo.astype(np.int64), count)
+    side = j & 1
+    centre = np.take(u, row) + (j >> 1) * R
+    q = 2 * row + side
+    # arc edges (eps beyond the closed form's, whose rounding they cover), per source and side
+    lo_off = np.empty((len(lam), 2))
+    hi_off = np.empty((len(lam), 2))
+    np.subtract(-ao, eps, out=lo_off[:, 0])
+    np.subtract(ai, eps, out=lo_off[:, 1])
+    np.add(-ai, eps, out=hi_off[:, 0])
+    np.add(ao, eps, out=hi_off[:, 1])
+    k0 = np.ceil(centre + np.take(lo_off.ravel(), q))
+    np.maximum(k0, 0.0, out=k0)
+    k1 = np.floor(centre + np.take(hi_off.ravel(), q))
+    np.minimum(k1, K - 1.0, out=k1)
+    ok = k0 <= k1
+    if not ok.all():
+        sel = np.flatnonzero(ok)
+        row, side, centre, k0, k1 = (np.take(x, sel) for x in (row, side, centre, k0, k1))
+    return row, side, centre, k0.astype(np.int64), k1.astype(np.int64)
+
+
 def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None, lon_rad=None):
     """Runs of the closed form, end rings checked; with the root ring of each when asked.
 
@@ -154,49 +207,9 @@ def _ecliptic_candidates(P, Z, lon0_rad, dlon_rad, c_lo, c_hi, target_rad=None, 
     zero = cb <= 0
     if zero.any():
         a_out[zero], a_in[zero] = np.pi, 0.0
-    # Ring-index coordinates: the spin axis passes the source's longitude at the rings
-    # u + m R (any integer m, R rings per revolution), and the band is the two arcs
-    # u + m R -/+ [a_in, a_out] / |dlon| around each (f depends on |dlam| alone, so the
-    # direction of the drift does not matter).  Arc j = 2 m + side (side 0 before the
-    # passage of the longitude, 1 after) is in ring order.
-    step = abs(dlon_rad)
-    inv = 1.0 / step
-    R = 2.0 * np.pi * inv
-    u = (lam - float(np.mod(lon0_rad, 2.0 * np.pi))) * (1.0 / dlon_rad)
-    eps = _EDGE_EPS_RAD * inv
-    ao, ai = a_out * inv, a_in * inv
-    # per source the arcs that can hold a ring of [0, K - 1]: from the first whose end
-    # reaches ring 0 to the last whose start is before ring K - 1 (a superset: an arc
-    # without a ring is dropped below)
-    m_lo = np.ceil((-ao - eps - u) * (1.0 / R) - 1e-9)
-    j_lo = 2.0 * m_lo + (u + m_lo * R - ai + eps < -1e-6)
-    m_hi = np.floor((K - 1.0 + ao + eps - u) * (1.0 / R) + 1e-9)
-    j_hi = 2.0 * m_hi + (u + m_hi * R + ai - eps <= K - 1.0 + 1e-6)
-    count = np.maximum(j_hi - j_lo, -1.0).astype(np.int64) + 1
-    row = np.repeat(np.arange(len(idx)), count)
-    start = np.cumsum(count) - count
-    j = np.arange(len(row)) - np.repeat(start - j_lo.astype(np.int64), count)
-    side = j & 1
-    centre = np.take(u, row) + (j >> 1) * R
-    q = 2 * row + side
-    # arc edges (eps beyond the closed form's, whose rounding they cover), per source and side
-    lo_off = np.empty((len(idx), 2))
-    hi_off = np.empty((len(idx), 2))
-    np.subtract(-ao, eps, out=lo_off[:, 0])
-    np.subtract(ai, eps, out=lo_off[:, 1])
-    np.add(-ai, eps, out=hi_off[:, 0])
-    np.add(ao, eps, out=hi_off[:, 1])
-    k0 = np.ceil(centre + np.take(lo_off.ravel(), q))
-    np.maximum(k0, 0.0, out=k0)
-    k1 = np.floor(centre + np.take(hi_off.ravel(), q))
-    np.minimum(k1, K - 1.0, out=k1)
-    ok = k0 <= k1
-    if not ok.all():
-        sel = np.flatnonzero(ok)
-        row, side, centre, k0, k1 = (np.take(x, sel) for x in (row, side, centre, k0, k1))
+    row, side, centre, k0, k1 = arc_rings(lam, a_in, a_out, K, lon0_rad, dlon_rad)
     src = np.take(idx, row)
-    k0 = k0.astype(np.int64)
-    k1 = k1.astype(np.int64)
+    inv = 1.0 / abs(dlon_rad)
     # The closed form is good to far better than a ring; the end rings decide.  The spin
     # axis has no z component, so p . z is a two-term sum (the same floats as einsum).
     zx, zy = Z[:, 0], Z[:, 1]

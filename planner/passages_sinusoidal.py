@@ -48,8 +48,6 @@ SOURCES_PER_CHUNK = 1 << 16
 #: The stepping stops when fewer sources than this (or a sixteenth of them) are left; the
 #: coarse-sample search finds their runs.
 TAIL_SOURCES = 512
-MIN_TAIL = 32
-TAIL_DIV = 16
 
 
 def _dot_at(zx, zy, zz, k, px, py, pz):
@@ -64,17 +62,25 @@ def _dot_at(zx, zy, zz, k, px, py, pz):
     return f
 
 
-def stepped_runs(P, Z, c_lo: float, c_hi: float):
+def stepped_runs(P, Z, c_lo: float, c_hi: float, windows=None):
     """Runs ``(src, first, last, f_first, f_last)`` of any trajectory, by stepping.
 
     Sorted by source, then ring; ``f`` is ``p . z`` at the run's first and last ring (the
-    same runs as :func:`planner.passages.bracketed_runs`).
+    same runs as :func:`planner.passages.bracketed_runs`).  ``windows`` (optional,
+    :func:`latitude_windows`): ``(src, k0, k1)``, ring intervals of each source outside
+    which no ring crosses it; the stepping then starts at each window and leaves it as
+    soon as it is past its end and out of the band.  Without them, every source is
+    stepped over the whole mission.
     """
     K = len(Z)
     n = len(P)
     e = np.zeros(0, np.int64)
     if n == 0:
         return e, e, e, np.zeros(0), np.zeros(0)
+    if windows is None:
+        w_src, w_k0, w_k1 = np.arange(n), np.zeros(n, np.int64), np.full(n, K - 1, np.int64)
+    else:
+        w_src, w_k0, w_k1 = (np.asarray(x, dtype=np.int64) for x in windows)
     dd, _, _ = _p._second_differences(Z)
     # bound on |Delta^2 f| of the computed f: the trajectory's, plus float64 rounding of
     # the dot products (a few 1e-16 per ring, the 1e-14 covers it many times)
@@ -88,12 +94,15 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
     LIM = np.array([c_lo - tol, c_hi - tol, c_hi + tol])
     SG = np.array([1.0, 1.0, -1.0])
     lo_in = c_lo + tol
-    idx = np.arange(n)
-    px, py, pz = P[:, 0].copy(), P[:, 1].copy(), P[:, 2].copy()
-    k = np.zeros(n, np.int64)
-    prev = np.zeros(n, bool)  # the band test of the last ring before k (none: out)
+    # the walkers are the windows (ordered by source, then ring): events carry the window
+    idx = np.arange(len(w_src))
+    px, py, pz = (np.take(P[:, i], w_src) for i in range(3))
+    k = np.minimum(w_k0, K - 2)  # (both rings k, k + 1 are evaluated)
+    end = w_k1.copy()
+    # the band test of the last ring before k: none, or outside the window (out)
+    prev = np.zeros(len(idx), bool)
     ss, sr, sf, es, er = [], [], [], [], []
-    tail = max(MIN_TAIL, min(TAIL_SOURCES, n // TAIL_DIV))
+    tail = max(32, min(TAIL_SOURCES, len(idx) // 16))
     while len(idx):
         if len(idx) < tail:
             # the few slow sources left (long grazing or polar passages) would make each
@@ -162,9 +171,12 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
         k += 2
         k += t.astype(np.int64)  # (truncation: floor, t >= 0)
         prev = in1
-        if k.max() < K - 1:
+        past = k > end
+        if not past.any() and k.max() < K - 1:
             continue
-        done = k >= K
+        # done: past the mission's last ring, or past the window's end and out of the band
+        # (every ring after the window is out until the source's next window)
+        done = past & (~in1 | (k >= K))
         if done.any():
             # every ring to the end keeps the status of k + 1: close the open runs
             c = np.flatnonzero(done & in1)
@@ -172,7 +184,9 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
                 es.append(idx[c])
                 er.append(np.full(len(c), K - 1, np.int64))
             keep = np.flatnonzero(~done)
-            idx, px, py, pz, k, prev = (np.take(x, keep) for x in (idx, px, py, pz, k, prev))
+            idx, px, py, pz, k, prev, end = (
+                np.take(x, keep) for x in (idx, px, py, pz, k, prev, end)
+            )
         # the last ring alone: step back one ring (ring K - 2 is certain, no change seen)
         k[k == K - 1] = K - 2
     if ss:
@@ -180,18 +194,24 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
         es, er = np.concatenate(es), np.concatenate(er)
     else:
         ss, sr, es, er, sf = e, e, e, e, np.zeros(0)
-    rest = idx
+    rest = np.unique(np.take(w_src, idx))
+    if len(ss):
+        # the events of one window come in ring order, and the windows are in (source,
+        # ring) order: a stable sort by window orders them all
+        o = np.argsort(ss, kind="stable")
+        o_end = np.argsort(es, kind="stable")
+        ss, sr, sf = (np.take(x, o) for x in (ss, sr, sf))
+        ss = np.take(w_src, ss)
+        es, er = np.take(w_src, np.take(es, o_end)), np.take(er, o_end)
     if len(rest):
+        # a source left for the coarse-sample search goes there whole (all its windows)
         redo = np.zeros(n, bool)
         redo[rest] = True
         keep = np.flatnonzero(~np.take(redo, ss))
         ss, sr, sf = np.take(ss, keep), np.take(sr, keep), np.take(sf, keep)
         keep = np.flatnonzero(~np.take(redo, es))
         es, er = np.take(es, keep), np.take(er, keep)
-    # the events of one source come in ring order: a stable sort by source orders them all
-    o = np.argsort(ss, kind="stable")
-    src, first, f_first = np.take(ss, o), np.take(sr, o), np.take(sf, o)
-    last = np.take(er, np.argsort(es, kind="stable"))
+    src, first, f_first, last = ss, sr, sf, er
     f_last = _p._dot_rows(np.take(P, src, axis=0), Z, last)
     if len(rest):
         b = _p.bracketed_runs(P[rest], Z, c_lo, c_hi, _p.auto_coarse_rings(Z, c_lo, c_hi))
@@ -204,13 +224,79 @@ def stepped_runs(P, Z, c_lo: float, c_hi: float):
     return src, first, last, f_first, f_last
 
 
-def stepped_passages(P, Z, c_lo: float, c_hi: float, target_rad: float):
+def latitude_windows(P, K: int, lon0_rad, dlon_rad, amplitude_rad, c_lo, c_hi):
+    """Ring intervals ``(src, k0, k1)`` outside which no ring can cross each source.
+
+    For a spin axis of longitude ``lambda_k = lon0 + k dlon`` and latitude ``|beta| <= A``,
+    ``f = p . z = cos(beta) g + p_z sin(beta)`` with ``g = cos(b) cos(lambda - l)`` (the
+    source at longitude ``l``, latitude ``b``), so ``|f - g| <= delta = cos(b) (1 - cos A)
+    + |p_z| sin A``: a crossing needs ``g`` within ``[c_lo - delta, c_hi + delta]``, which
+    is two arcs of longitude per revolution around the source's (closed form,
+    :func:`planner.passages.arc_rings`).  Arcs of a source closer than a few rings are
+    merged.  Sorted by source, then ring.
+    """
+    px, py, pz = P[:, 0], P[:, 1], P[:, 2]
+    cb = np.sqrt(px * px + py * py)
+    a = float(amplitude_rad)
+    delta = cb * (1.0 - np.cos(a)) + np.abs(pz) * np.sin(a) + 1e-9
+    lo, hi = c_lo - delta, c_hi + delta
+    idx = np.flatnonzero(cb >= lo)  # below: g never reaches the band
+    cb, lo, hi = np.take(cb, idx), np.take(lo, idx), np.take(hi, idx)
+    lam = np.arctan2(np.take(py, idx), np.take(px, idx))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a_out = np.arccos(np.clip(lo / cb, -1.0, 1.0))
+        a_in = np.arccos(np.clip(hi / cb, -1.0, 1.0))
+    zero = cb <= 0
+    if zero.any():
+        a_out[zero], a_in[zero] = np.pi, 0.0
+    row, _, _, k0, k1 = _p.arc_rings(lam, a_in, a_out, K, lon0_rad, dlon_rad)
+    src = np.take(idx, row)
+    if len(src) > 1:
+        # merge the arcs of a source that overlap or nearly touch
+        new = np.ones(len(src), dtype=bool)
+        new[1:] = (src[1:] != src[:-1]) | (k0[1:] > k1[:-1] + 3)
+        first = np.flatnonzero(new)
+        src, k0, k1 = src[first], k0[first], np.maximum.reduceat(k1, first)
+    return src, k0, k1
+
+
+def _checked(P, Z, windows, c_lo, c_hi):
+    """``windows`` with the ring before each one checked to be out of the band (the
+    stepping starts there as if after an out ring); a source failing it (never seen: the
+    bound has a wide margin) gets one window over the whole mission instead."""
+    src, k0, k1 = windows
+    K = len(Z)
+    # the stepping evaluates rings k and k + 1: a window may not start at the last ring
+    k0 = np.minimum(k0, K - 2)
+    before = np.flatnonzero(k0 > 0)
+    f = _p._dot_rows(np.take(P, np.take(src, before), axis=0), Z, np.take(k0, before) - 1)
+    bad = before[(f >= c_lo) & (f <= c_hi)]
+    if len(bad):
+        redo = np.zeros(len(P), bool)
+        redo[np.take(src, bad)] = True
+        keep = ~np.take(redo, src)
+        whole = np.flatnonzero(redo)
+        src = np.concatenate([src[keep], whole])
+        k0 = np.concatenate([k0[keep], np.zeros(len(whole), np.int64)])
+        k1 = np.concatenate([k1[keep], np.full(len(whole), K - 1, np.int64)])
+        o = np.lexsort((k0, src))  # back to (source, ring) order
+        src, k0, k1 = src[o], k0[o], k1[o]
+    return src, k0, k1
+
+
+def stepped_passages(P, Z, c_lo: float, c_hi: float, target_rad: float, motion=None):
     """Passages found by :func:`stepped_runs`, with the best ring and pair of each.
 
     Returns ``(src, first, last, best, d_best, ring2, bracketed)`` sorted by source then
-    ring, as :func:`planner.passages.ecliptic_passages`.
+    ring, as :func:`planner.passages.ecliptic_passages`.  ``motion`` (optional): ``(lon0_rad,
+    dlon_rad, amplitude_rad)`` of a spin axis of longitude ``lon0 + k dlon`` and latitude at
+    most ``amplitude`` (the sinusoidal strategy); the stepping is then confined to the
+    windows of :func:`latitude_windows`.
     """
-    runs = stepped_runs(P, Z, c_lo, c_hi)
+    windows = None
+    if motion is not None and len(Z) >= 2:
+        windows = _checked(P, Z, latitude_windows(P, len(Z), *motion, c_lo, c_hi), c_lo, c_hi)
+    runs = stepped_runs(P, Z, c_lo, c_hi, windows)
     return _best_and_pairs(P, Z, *runs, target_rad, c_lo, c_hi)
 
 

@@ -98,11 +98,13 @@ def test_stepped_runs_equal_ring_by_ring_runs(strat, days):
     )
     c_lo, c_hi = passages.band(TARGET, REACH)
     ref = _runs_by_every_ring(P, Z, c_lo, c_hi)
-    got = ps.stepped_runs(P, Z, c_lo, c_hi)
-    for g, r in zip(got[:3], ref[:3], strict=True):
-        np.testing.assert_array_equal(g, r)
-    for g, r in zip(got[3:], ref[3:], strict=True):
-        np.testing.assert_allclose(g, r, rtol=0, atol=1e-15)
+    windows = ps.latitude_windows(P, len(Z), *cx._sinusoidal_motion(strat), c_lo, c_hi)
+    # stepped over the whole mission, and confined to the latitude windows: the same runs
+    for got in (ps.stepped_runs(P, Z, c_lo, c_hi), ps.stepped_runs(P, Z, c_lo, c_hi, windows)):
+        for g, r in zip(got[:3], ref[:3], strict=True):
+            np.testing.assert_array_equal(g, r)
+        for g, r in zip(got[3:], ref[3:], strict=True):
+            np.testing.assert_allclose(g, r, rtol=0, atol=1e-15)
     assert len(ref[0]) > 100
     # long runs (grazing, polar) and runs cut by the mission's ends are in the sample
     assert (ref[2] - ref[1] > 3 * np.median(ref[2] - ref[1])).sum() > 3
@@ -114,7 +116,11 @@ def test_stepped_passages_equal_the_general_best_rings_and_pairs(strat):
     Z = strat.ring_axes(200.0)
     P = np.concatenate([_hard_sky(strat.params["amplitude_deg"], seed=3), _placed(Z, 60, 2)])
     c_lo, c_hi = passages.band(TARGET, REACH)
-    src, first, last, best, d, ring2, bracketed = ps.stepped_passages(P, Z, c_lo, c_hi, TARGET)
+    motion = cx._sinusoidal_motion(strat)
+    got = ps.stepped_passages(P, Z, c_lo, c_hi, TARGET, motion)
+    for a, b in zip(got, ps.stepped_passages(P, Z, c_lo, c_hi, TARGET), strict=True):
+        np.testing.assert_array_equal(a, b)  # with and without the latitude windows
+    src, first, last, best, d, ring2, bracketed = got
     runs = passages.bracketed_runs(P, Z, c_lo, c_hi, 32)
     np.testing.assert_array_equal(np.stack([src, first, last]), np.stack(runs[:3]))
     best_ref, d_ref = passages.best_rings(P, Z, *runs, TARGET, c_lo, c_hi)
@@ -125,6 +131,54 @@ def test_stepped_passages_equal_the_general_best_rings_and_pairs(strat):
     np.testing.assert_array_equal(bracketed, br_ref)
     # both kinds of passage are in the sample: pairs settled on the way and grazing ones
     assert bracketed.sum() > 100 and (~bracketed).sum() > 3
+
+
+@pytest.mark.parametrize("strat", STRATEGIES, ids=lambda s: s.label())
+def test_latitude_windows_hold_every_crossing_ring(strat):
+    # every ring that crosses a source (p . z in the band, ring by ring) lies in one of its
+    # windows; the windows are ordered by source then ring, apart, and inside the mission
+    Z = strat.ring_axes(500.0)
+    K = len(Z)
+    P = np.concatenate([_hard_sky(strat.params["amplitude_deg"], seed=5), _placed(Z, 60, 4)])
+    c_lo, c_hi = passages.band(TARGET, REACH)
+    src, k0, k1 = ps.latitude_windows(P, K, *cx._sinusoidal_motion(strat), c_lo, c_hi)
+    assert (k0 <= k1).all() and k0.min() >= 0 and k1.max() <= K - 1
+    key = src * K + k0
+    assert (np.diff(key) > 0).all()
+    same = src[1:] == src[:-1]
+    assert (k0[1:][same] > k1[:-1][same] + 1).all()
+    f = P @ Z.T
+    inside = (f >= c_lo) & (f <= c_hi)
+    covered = np.zeros_like(inside)
+    for s_, a, b in zip(src, k0, k1, strict=True):
+        covered[s_, a : b + 1] = True
+    assert inside.sum() > 1000
+    assert not (inside & ~covered).any()
+    # and they are a small part of the mission for small amplitudes
+    if strat.params["amplitude_deg"] <= 10:
+        assert covered.mean() < 0.25
+
+
+def test_a_window_that_would_start_inside_the_band_falls_back_to_the_whole_mission():
+    # the check before the stepping: a window whose previous ring is in the band (which the
+    # bound rules out; constructed here) is replaced by one window over the whole mission
+    strat = Sinusoidal(10.0, 4.0, 0.0)
+    Z = strat.ring_axes(100.0)
+    c_lo, c_hi = passages.band(TARGET, REACH)
+    P = _hard_sky(10.0, seed=9)
+    src, k0, k1 = ps.latitude_windows(P, len(Z), *cx._sinusoidal_motion(strat), c_lo, c_hi)
+    ref = _runs_by_every_ring(P, Z, c_lo, c_hi)
+    # move the start of the windows of a source with a run past that run's first ring
+    s0 = int(ref[0][np.flatnonzero(ref[1] > 5)[0]])
+    a0 = int(ref[1][np.flatnonzero((ref[0] == s0) & (ref[1] > 5))[0]])
+    k0 = k0.copy()
+    k0[src == s0] = np.maximum(k0[src == s0], a0 + 2)
+    checked = ps._checked(P, Z, (src, k0, k1), c_lo, c_hi)
+    mine = checked[0] == s0
+    assert mine.sum() == 1 and checked[1][mine][0] == 0 and checked[2][mine][0] == len(Z) - 1
+    got = ps.stepped_runs(P, Z, c_lo, c_hi, checked)
+    for g, r in zip(got[:3], ref[:3], strict=True):
+        np.testing.assert_array_equal(g, r)
 
 
 def test_stepped_search_of_nothing():
