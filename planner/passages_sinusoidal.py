@@ -20,6 +20,15 @@ strategy (A = 10 deg, n = 4), against ~137 coarse samples of
 :func:`planner.passages.bracketed_runs`; and the search needs no envelope of a whole
 coarse interval, so no ring near a crossing is evaluated only to be certain.
 
+For the built-in strategy the stepping is also confined to each source's latitude windows
+(:func:`latitude_windows`): the spin axis' longitude is the ecliptic drift and its latitude
+at most the amplitude ``A``, so ``p . z`` differs from the ecliptic strategy's by at most
+``cos(b) (1 - cos A) + |sin b| sin A`` and the rings that can cross a source lie in the
+closed-form arcs of the ecliptic drift for a band widened by that much.  The stepping
+starts at each window as if after an out ring (checked) and leaves it once past its end
+and out of the band: about half the steps of stepping the whole mission (the far-from-band
+ones), the same runs.
+
 The sources are stepped together (vectorised, the finished ones dropped); the few slow
 ones left at the end (long grazing or polar passages, where every step would cost the
 overhead of a dozen array operations) go to :func:`planner.passages.bracketed_runs`.  The
@@ -27,7 +36,9 @@ bound holds for any sequence of unit vectors; the trajectory's smoothness only s
 step lengths.  Tried and dropped: a float32 coarse pass to jump over the intervals far
 from the band (it cost as much as the steps it saved, and more for large amplitudes).
 It is used for the built-in sinusoidal strategy (:func:`planner.crossings.find_passages`);
-user trajectories keep :func:`planner.passages.bracketed_runs`.
+user trajectories keep :func:`planner.passages.bracketed_runs`.  (Tried and dropped with the
+windows: stepping the last few hundred slow sources on instead of the coarse-sample search,
+which cost more.)
 
 The best ring and the pair of each passage (:func:`stepped_passages`) follow
 :func:`planner.passages.best_rings`: where ``f`` is proven monotone over the run and the

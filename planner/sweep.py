@@ -438,7 +438,10 @@ def run_sweep(
         "compute_s": round(t_compute, 3),
         # CPU of this process in that stage (the workers' is on top, unless synchronous)
         "compute_client_cpu_s": round(c_compute, 3),
-        "strategies_per_s": round(len(missing) / t_compute, 2) if t_compute > 0 else None,
+        # (none computed, as on a resume of a finished sweep: no rate to report)
+        "strategies_per_s": (
+            round(len(missing) / t_compute, 2) if missing and t_compute > 0 else None
+        ),
     }
 
     paths = {"parts": parts_dir}

@@ -214,6 +214,10 @@ def test_resume_skips_finished_parts(tmp_path, monkeypatch):
     for name, m in mtimes.items():
         assert (parts / name).stat().st_mtime_ns == m
     assert len(list(parts.glob("*.parquet"))) == 8
+    assert res.summary["strategies_per_s"] > 0
+    # resuming a finished sweep computes nothing: no rate, rather than 0 strategies/s
+    again = run(tmp_path, strategies=strategies, resume=True, report=False)
+    assert again.n_computed == 0 and again.summary["strategies_per_s"] is None
     # same numbers as a sweep computed in one go
     fresh = run(tmp_path / "fresh", strategies=strategies)
     key = ["strategy_key", "rho_deg", "requirement_arcmin"]
