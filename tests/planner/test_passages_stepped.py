@@ -133,11 +133,17 @@ def test_stepped_passages_equal_the_general_best_rings_and_pairs(strat):
     assert bracketed.sum() > 100 and (~bracketed).sum() > 3
 
 
-@pytest.mark.parametrize("strat", STRATEGIES, ids=lambda s: s.label())
-def test_latitude_windows_hold_every_crossing_ring(strat):
+@pytest.mark.parametrize(
+    "strat,days",
+    [(s, 500.0) for s in STRATEGIES]
+    # two-hour rings over three years (several revolutions), started elsewhere
+    + [(Sinusoidal(8.0, 2.0, 30.0, start_lon_deg=250.0, ring_hours=2.0), 3 * 365.25)],
+    ids=lambda x: x.label() if hasattr(x, "label") else str(x),
+)
+def test_latitude_windows_hold_every_crossing_ring(strat, days):
     # every ring that crosses a source (p . z in the band, ring by ring) lies in one of its
     # windows; the windows are ordered by source then ring, apart, and inside the mission
-    Z = strat.ring_axes(500.0)
+    Z = strat.ring_axes(days)
     K = len(Z)
     P = np.concatenate([_hard_sky(strat.params["amplitude_deg"], seed=5), _placed(Z, 60, 4)])
     c_lo, c_hi = passages.band(TARGET, REACH)
