@@ -243,19 +243,10 @@ def row_geometry_rad(instrument, reach_arcmin: float | None = None) -> tuple[flo
     return float(yc), half + REACH_SIGMAS * sigma
 
 
-def _ecliptic_motion(strategy, Z):
-    """``(lon0_rad, dlon_rad per ring)`` when the spin axis is the ecliptic one, else None.
-
-    Only the built-in classes qualify (a subclass may move the axis differently), with a
-    zero latitude, and a drift of at least ~0.002 deg per ring (the closed form's edges are
-    then good to far better than a ring).
-    """
-    if type(strategy) not in (scanning.Ecliptic, scanning.Sinusoidal):
-        return None
-    if type(strategy) is scanning.Sinusoidal and float(strategy.params["amplitude_deg"]) != 0:
-        return None
-    if np.any(Z[:, 2]):
-        return None
+def _drift(strategy):
+    """``(lon0_rad, dlon_rad per ring)`` of a built-in strategy's longitude drift, or None
+    when it is slower than ~0.002 deg per ring (the closed form's edges are then no longer
+    good to far better than a ring)."""
     p = strategy.params
     dlon = np.deg2rad(float(p["rate_deg_per_day"]) * strategy.ring_hours / 24.0)
     if abs(dlon) < 3e-5:
@@ -263,16 +254,29 @@ def _ecliptic_motion(strategy, Z):
     return float(np.deg2rad(float(p["start_lon_deg"]))), float(dlon)
 
 
+def _ecliptic_motion(strategy, Z):
+    """``(lon0_rad, dlon_rad per ring)`` when the spin axis is the ecliptic one, else None.
+
+    Only the built-in classes qualify (a subclass may move the axis differently), with a
+    zero latitude and a drift fast enough for the closed form (:func:`_drift`).
+    """
+    if type(strategy) not in (scanning.Ecliptic, scanning.Sinusoidal):
+        return None
+    if type(strategy) is scanning.Sinusoidal and float(strategy.params["amplitude_deg"]) != 0:
+        return None
+    if np.any(Z[:, 2]):
+        return None
+    return _drift(strategy)
+
+
 def _sinusoidal_motion(strategy):
     """``(lon0_rad, dlon_rad per ring, amplitude_rad)`` of the built-in sinusoidal strategy
     (its longitude is the ecliptic drift's), or None when the drift is too slow for the
-    closed form of :func:`_ecliptic_motion`."""
-    p = strategy.params
-    dlon = np.deg2rad(float(p["rate_deg_per_day"]) * strategy.ring_hours / 24.0)
-    if abs(dlon) < 3e-5:
+    closed form (:func:`_drift`)."""
+    drift = _drift(strategy)
+    if drift is None:
         return None
-    amplitude = float(np.deg2rad(float(p["amplitude_deg"])))
-    return float(np.deg2rad(float(p["start_lon_deg"]))), float(dlon), amplitude
+    return (*drift, float(np.deg2rad(float(strategy.params["amplitude_deg"]))))
 
 
 def find_passages(
