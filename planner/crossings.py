@@ -34,12 +34,19 @@ passages found, and the passages are exactly the runs of crossing rings defined 
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import pandas as pd
 
 from catalog.errors import InputError
-from planner import channels as _channels
 from planner import geometry, passages, passages_sinusoidal, scanning
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+# pandas (and planner.channels, which needs it) are imported by the functions that make
+# or read tables: a sweep's workers run the table-free kernels here only, and importing
+# pandas and pyarrow cost each worker ~0.9 s of CPU per sweep.
 
 ARCMIN = np.pi / (180.0 * 60.0)
 #: Beam sigmas added to the row's half extent for the default reach.
@@ -172,6 +179,8 @@ def source_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     otherwise transforms ``ra_deg/dec_deg`` (FK5 J2000) with astropy, in the frames the
     catalogue builder uses (ecliptic: ``BarycentricTrueEcliptic``, equinox J2000).
     """
+    import pandas as pd
+
     out = pd.DataFrame(index=df.index)
     for col, values in _coordinate_arrays(df).items():
         out[col] = values
@@ -579,6 +588,10 @@ def compute_crossings(
     >>> from planner.instrument import Instrument  # doctest: +SKIP
     >>> x = compute_crossings(cat, "ecliptic", Instrument.load("planck-hfi-857"))  # doctest: +SKIP
     """
+    import pandas as pd
+
+    from planner import channels as _channels
+
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)

@@ -12,8 +12,10 @@ them in the schema metadata, under keys that each reader shows:
 from __future__ import annotations
 
 import json
+from typing import TYPE_CHECKING
 
-import pandas as pd
+if TYPE_CHECKING:  # only tables passed in: a sweep's workers use dictionary_columns alone
+    import pandas as pd
 
 #: The label every output of a synthetic-sky plan carries.
 SYNTHETIC_LABEL = "SYNTHETIC SKY: not a prediction for the real sky"

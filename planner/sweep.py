@@ -8,7 +8,7 @@ batches, with the reduced catalogue and the usability model scattered to every w
 once (:mod:`planner.sweep_dask`).
 
 Results are written as each batch of strategies finishes: ``<out>/parts/<key>.parquet``
-(atomically), by the worker that computed it when the workers share this machine
+(atomically, :mod:`planner.sweep_parts`), by the worker that computed it when the workers share this machine
 (:func:`planner.sweep_dask.workers_are_local`), else by the client as the batch comes
 back, so an interrupted sweep loses no finished work and ``resume=True`` skips the strategies whose
 part file exists. ``<out>/parts/manifest.json`` records a fingerprint of the inputs
@@ -24,8 +24,9 @@ Outputs in ``out_dir`` (:mod:`planner.sweep_tables`):
 - ``report.html``: :func:`planner.report.write_sweep_report`.
 
 The public names of :mod:`planner.sweep_grid` (strategy keys, the sinusoidal grid),
-:mod:`planner.sweep_eval` (one strategy), :mod:`planner.sweep_tables` (tables) and
-:mod:`planner.sweep_dask` (the cluster) are importable from here.
+:mod:`planner.sweep_eval` (one strategy), :mod:`planner.sweep_parts` (part files),
+:mod:`planner.sweep_tables` (tables) and :mod:`planner.sweep_dask` (the cluster) are
+importable from here.
 """
 
 from __future__ import annotations
@@ -74,22 +75,25 @@ from planner.sweep_grid import (
     strategy_name,
     strategy_params,
 )
-from planner.sweep_tables import (
-    STAT_COLUMNS,
+from planner.sweep_parts import (
     PartSpec,
-    WeeklyCurves,
-    aggregate,
     expand_batch,
     finished_strategies,
-    inputs_fingerprint,
+    label_table,
     part_name,
     read_part,
+    write_batch_part,
+    write_part,
+)
+from planner.sweep_tables import (
+    STAT_COLUMNS,
+    WeeklyCurves,
+    aggregate,
+    inputs_fingerprint,
     safe_call,
     summarise_weekly,
     summary_table,
     weekly_frame,
-    write_batch_part,
-    write_part,
 )
 
 
@@ -349,16 +353,24 @@ def run_sweep(
     if reused:
         step(len(reused))
     label_of = {k: strategy_labels(s, k) for k, s in zip(keys, strategies, strict=True)}
+    # the label columns of every part, made once (the parts are row subsets): each column
+    # has one type in every part, and a part costs a row selection instead of a DataFrame
+    label_row = {k: i for i, k in enumerate(keys)}
+    all_labels = []
 
     def part_spec(batch_keys) -> PartSpec:
         members = [[(k, label_of[k]) for k, _ in groups[ck]] for ck in batch_keys]
         names = [k for m in members for k, _ in m]
+        if not all_labels:
+            all_labels.append(label_table([label_of[k] for k in keys]))
+        rows = np.array([label_row[k] for k in names], dtype=np.int64)
         return PartSpec(
             parts_dir / part_name(names),
             members,
             rho_deg_list,
             requirement_list,
             np.asarray(default_complete),
+            all_labels[0].take(rows),
         )
 
     def save(batch, written: bool = False) -> None:

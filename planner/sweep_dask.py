@@ -261,10 +261,10 @@ def n_workers_of(client) -> int:
 
 def evaluate_and_write(data, strategies, model, *args, part=None):
     """:func:`planner.sweep_eval.evaluate_batch`, then the batch's part file written here
-    (``part``, a :class:`planner.sweep_tables.PartSpec`) when given: run on a worker that
+    (``part``, a :class:`planner.sweep_parts.PartSpec`) when given: run on a worker that
     shares the client's filesystem, the client only receives the arrays."""
     from planner.sweep_eval import evaluate_batch
-    from planner.sweep_tables import write_batch_part
+    from planner.sweep_parts import write_batch_part
 
     results = evaluate_batch(data, strategies, model, *args)
     if part is not None:
@@ -321,7 +321,7 @@ def run_batches(
     batches (:func:`batch_size`) to :func:`planner.sweep_eval.evaluate_batch` with
     ``args``. ``save`` gets ``[(key, result), ...]`` in the client as each batch finishes,
     so an interrupted sweep keeps every finished batch. With ``part_spec`` (batch keys ->
-    :class:`planner.sweep_tables.PartSpec`) and workers on this machine
+    :class:`planner.sweep_parts.PartSpec`) and workers on this machine
     (:func:`workers_are_local`), each worker writes its batch's part file itself and
     ``save`` is called with ``written=True``: the client's share of the compute stage is
     then only receiving the arrays.

@@ -22,11 +22,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from catalog.errors import InputError
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+# pandas is imported only where a table is made: a sweep's workers run the table-free
+# path (strategy_counts), and pandas with pyarrow cost each worker ~0.9 s of CPU.
 
 ARCMIN = np.pi / (180.0 * 60.0)
 
@@ -278,13 +284,16 @@ def strategy_counts(
     >>> strategy_counts(sky, Sinusoidal(5, 1, 0), model, [0.0], [4.4]).shape  # doctest: +SKIP
     (3, 1, 1, 53)
     """
-    from planner.availability import evaluate_p_use
-
     x = passage_arrays(sky, strategy, mission_days, start)
     s = x["source"]
     snr = np.take(sky.snr, s)
 
     def p_use_fn(rho, req):
+        # a model without evaluate_many only (planner.availability imports pandas)
+        import pandas as pd
+
+        from planner.availability import evaluate_p_use
+
         frame = pd.DataFrame(
             {"snr": snr, "phase_deg": x["phase_deg"], "step_arcmin": x["step_arcmin"]}
         )

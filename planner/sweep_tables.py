@@ -5,7 +5,7 @@ roll x requirement x week, :mod:`planner.sweep_eval`) and, when its weekly count
 so, which weeks are whole. This module turns those arrays into files and tables:
 
 - part files (``parts/<key>.parquet``, the rows of the weekly table of the strategies of
-  one batch, written atomically the moment the batch comes back; read on ``--resume``);
+  one batch: :mod:`planner.sweep_parts`);
 - ``sweep_weekly.parquet``: the weekly long table of every strategy;
 - ``sweep.parquet``: one row per strategy x rho x requirement (:data:`STAT_COLUMNS`),
   computed on the stacked arrays at once (:func:`summary_table`), the same numbers as
@@ -17,16 +17,13 @@ so, which weeks are whole. This module turns those arrays into files and tables:
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
+from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
 
-from catalog.atomic import atomic_path
-from planner.labels import dictionary_columns
 from planner.sweep_eval import WEEKLY_COLUMNS
+from planner.sweep_parts import _grid_columns
 
 #: Statistic columns of a sweep.parquet row (besides strategy parameters, rho, requirement).
 STAT_COLUMNS = (
@@ -44,147 +41,6 @@ STAT_COLUMNS = (
     "extragalactic_weekly_max",
     "extragalactic_weekly_mean",
 )
-
-
-def _grid_columns(n_s: int, rhos: Sequence[float], reqs: Sequence[float], n_weeks: int):
-    """``rho_deg, requirement_arcmin, week`` of ``n_s`` strategies' weekly rows (rho outer,
-    then requirement, then week)."""
-    n_r, n_q = len(rhos), len(reqs)
-    return {
-        "rho_deg": np.tile(np.repeat(np.asarray(rhos, float), n_q * n_weeks), n_s),
-        "requirement_arcmin": np.tile(np.repeat(np.asarray(reqs, float), n_weeks), n_s * n_r),
-        "week": np.tile(np.arange(n_weeks, dtype=np.int64), n_s * n_r * n_q),
-    }
-
-
-def _complete_of(complete, default: np.ndarray, shape: tuple) -> np.ndarray:
-    return np.broadcast_to(default if complete is None else np.asarray(complete, bool), shape)
-
-
-# --------------------------------------------------------------------------------------
-# part files
-# --------------------------------------------------------------------------------------
-def part_name(keys: Sequence[str]) -> str:
-    """File name of the part holding strategies ``keys`` (one: ``<key>.parquet``)."""
-    if len(keys) == 1:
-        return f"{keys[0]}.parquet"
-    return f"{keys[0]}__and-{len(keys) - 1}-more.parquet"
-
-
-def write_part(path, labels: Sequence[Mapping], counts, complete, rhos, reqs) -> None:
-    """Write the weekly rows of strategies ``labels`` (one dict each) to ``path``,
-    atomically: ``counts[i]`` is strategy ``i``'s ``(3, R, Q, W)``, ``complete[i]`` its
-    ``(R, Q, W)``. One file per batch of strategies: ~2 ms for one strategy's rows and
-    ~20 ms for 25 strategies', so written one by one the parts were the client's main
-    cost per strategy."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    counts = np.stack([np.asarray(c, float) for c in counts])
-    complete = np.stack([np.broadcast_to(c, counts.shape[2:]) for c in complete])
-    frame = pd.DataFrame(list(labels))
-    table = weekly_frame(frame, counts, complete, rhos, reqs)
-    arrow = pa.Table.from_pandas(table, preserve_index=False)
-    with atomic_path(path) as tmp:
-        pq.write_table(arrow, tmp, use_dictionary=dictionary_columns(arrow))
-
-
-@dataclass(frozen=True)
-class PartSpec:
-    """What writing a batch's part file needs besides its results (sent with the task
-    when the workers write the parts themselves).
-
-    Attributes
-    ----------
-    path : Path
-        The part file.
-    members : list of list of (key, labels)
-        Per strategy of the batch, the strategies that share its results (sinusoidal
-        A = 0 strategies are computed once) with their label dicts.
-    rhos, reqs : list of float
-    default_complete : ndarray (R, Q, W)
-        Whole weeks of a strategy whose weekly counter does not say.
-    """
-
-    path: Path
-    members: list
-    rhos: list
-    reqs: list
-    default_complete: np.ndarray
-
-
-def expand_batch(spec: PartSpec, results) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """``[(key, counts, complete), ...]`` of every strategy a batch's results stand for."""
-    done = []
-    for members, (counts, complete) in zip(spec.members, results, strict=True):
-        complete = spec.default_complete if complete is None else complete
-        done += [(key, counts, complete) for key, _ in members]
-    return done
-
-
-def write_batch_part(spec: PartSpec, results) -> None:
-    """Write the part file of one batch's ``results`` (``[(counts, complete), ...]``)."""
-    labels = [lab for members in spec.members for _, lab in members]
-    done = expand_batch(spec, results)
-    write_part(
-        spec.path,
-        labels,
-        [c for _, c, _ in done],
-        [m for _, _, m in done],
-        spec.rhos,
-        spec.reqs,
-    )
-
-
-def read_part(path, rhos, reqs, n_weeks: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """``{strategy_key: (counts (3, R, Q, W), complete (R, Q, W))}`` of a part file.
-
-    Raises
-    ------
-    ValueError
-        A strategy of the part does not hold exactly the rows of ``rhos x reqs x weeks``.
-    """
-    cols = ["strategy_key", "rho_deg", "requirement_arcmin", "week", "complete"]
-    df = pd.read_parquet(path, columns=[*cols, *WEEKLY_COLUMNS])
-    n_r, n_q = len(rhos), len(reqs)
-    n = n_r * n_q * n_weeks
-    out = {}
-    for key, sub in df.groupby("strategy_key", sort=False):
-        i_r = pd.Index(np.asarray(rhos, float)).get_indexer(sub["rho_deg"].to_numpy(float))
-        i_q = pd.Index(np.asarray(reqs, float)).get_indexer(
-            sub["requirement_arcmin"].to_numpy(float)
-        )
-        wk = sub["week"].to_numpy(np.int64)
-        if len(sub) != n or (i_r < 0).any() or (i_q < 0).any():
-            raise ValueError(f"{path}: {key}: not the rows of this sweep")
-        if wk.min() < 0 or wk.max() >= n_weeks:
-            raise ValueError(f"{path}: {key}: weeks outside 0..{n_weeks - 1}")
-        flat = (i_r * n_q + i_q) * n_weeks + wk
-        if np.unique(flat).size != flat.size:
-            raise ValueError(f"{path}: {key}: duplicated rows")
-        counts = np.zeros((3, n))
-        complete = np.zeros(n, bool)
-        for i, c in enumerate(WEEKLY_COLUMNS):
-            counts[i, flat] = sub[c].to_numpy(float)
-        complete[flat] = sub["complete"].to_numpy(bool)
-        out[str(key)] = (counts.reshape(3, n_r, n_q, n_weeks), complete.reshape(n_r, n_q, n_weeks))
-    return out
-
-
-def finished_strategies(parts_dir) -> int:
-    """How many strategies the readable part files in ``parts_dir`` hold."""
-    import pyarrow.parquet as pq
-
-    keys = set()
-    for p in sorted(Path(parts_dir).glob("*.parquet")) if Path(parts_dir).is_dir() else []:
-        if p.name.startswith("."):
-            continue
-        try:
-            col = pq.read_table(p, columns=["strategy_key"]).column("strategy_key")
-        except Exception:  # noqa: BLE001 - an unreadable part holds nothing finished
-            continue
-        keys.update(col.unique().to_pylist())
-    return len(keys)
 
 
 # --------------------------------------------------------------------------------------
