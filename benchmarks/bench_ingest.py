@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from catalog.crossmatch import match_pscz  # noqa: E402
-from catalog.ingest import _read_cache, _write_cache, load_psc  # noqa: E402
+from catalog.ingest import load_psc  # noqa: E402
+from catalog.vizier import _read_cache, _write_cache  # noqa: E402
 
 FIX = ROOT / "tests" / "data" / "vizier"
 N = 245_889
@@ -45,11 +46,15 @@ def main() -> None:
     vot = Table.read(FIX / "ii_125_main.vot").to_pandas()
     reps = -(-N // len(vot))
     big = pd.concat([vot] * reps, ignore_index=True).iloc[:N]
+    # each source once (the loader refuses repeated names): HHMMm+DDMM-shaped, unique
+    names = [f"{i % 100_000:05d}+{i // 100_000:04d}" for i in range(N)]
+    big["IRAS"] = names
     big.to_parquet(tmp / "psc.parquet")
     big.to_csv(tmp / "psc.csv", index=False)
     lines = (FIX / "psc_cds" / "main.dat").read_text().splitlines()
     (tmp / "cds").mkdir()
-    (tmp / "cds" / "main.dat").write_text("\n".join((lines * reps)[:N]) + "\n")
+    rows = [f"{n:<11s}{line[11:]}" for n, line in zip(names, (lines * reps)[:N], strict=True)]
+    (tmp / "cds" / "main.dat").write_text("\n".join(rows) + "\n")
     readme = (FIX / "psc_cds" / "ReadMe").read_text()
     readme = readme.replace("main.dat      157         5", f"main.dat      157    {N}")
     (tmp / "cds" / "ReadMe").write_text(readme)

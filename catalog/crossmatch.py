@@ -13,7 +13,7 @@ import pandas as pd
 
 from catalog.conf import conf
 from catalog.errors import InputError
-from catalog.ingest import _IRAS_NAME_RE, normalise_iras_name
+from catalog.normalise import _IRAS_NAME_RE, normalise_iras_name
 
 __all__ = ["match_pscz"]
 

@@ -33,6 +33,7 @@ from catalog.ingest import (
     load_pscz,
     resolve_inputs,
 )
+from catalog.readers import _from_astropy
 
 FIX = Path(__file__).resolve().parents[1] / "data" / "vizier"
 PSC_VOT = FIX / "ii_125_main.vot"
@@ -274,7 +275,7 @@ def test_fast_cds_reader_agrees_with_astropy_ascii_cds():
     # pointcal slices the bytes itself (vectorised); astropy's reader is the reference
     fast = load_psc(CDS_README)
     t = Table.read(CDS_DAT, format="ascii.cds", readme=str(CDS_README))
-    slow = ingest.normalise_psc(ingest._from_astropy(t, fast.attrs["source"]))
+    slow = ingest.normalise_psc(_from_astropy(t, fast.attrs["source"]))
     pd.testing.assert_frame_equal(fast, slow, check_dtype=False)
 
 
