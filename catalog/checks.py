@@ -96,6 +96,19 @@ def _row_error(where: str, df: pd.DataFrame, bad: np.ndarray, col: str, expected
     return InputError(f"{where}: row {i + 1}, column {col}: {val}; expected {expected}{more}")
 
 
+def refuse_repeated_names(names: pd.Series, where: str, column: str) -> None:
+    """Raise :class:`InputError` when a source name appears more than once (the first
+    such name and up to five of its rows are named)."""
+    dup = names.duplicated(keep=False).to_numpy()
+    if dup.any():
+        first = names[dup].iloc[0]
+        rows = np.flatnonzero((names == first).to_numpy())[:5] + 1
+        raise InputError(
+            f"{where}: column {column}: {first!r} appears in rows "
+            f"{', '.join(map(str, rows))}; expected each source once"
+        )
+
+
 def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
     """Check a calibrator table's values; raise naming the first bad row (1-based) and column.
 
@@ -115,15 +128,7 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         if bad.any():
             raise _row_error(where, df, bad, "class", " or ".join(CLASSES))
     if "name" in df.columns:
-        names = df["name"].astype(str)
-        dup = names.duplicated(keep=False).to_numpy()
-        if dup.any():
-            first = names[dup].iloc[0]
-            rows = np.flatnonzero((names == first).to_numpy())[:5] + 1
-            raise InputError(
-                f"{where}: column name: {first!r} appears in rows "
-                f"{', '.join(map(str, rows))}; expected each source once"
-            )
+        refuse_repeated_names(df["name"].astype(str), where, "name")
     ranges = {
         "ra_deg": (0.0, 360.0),
         "dec_deg": (-90.0, 90.0),

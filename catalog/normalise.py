@@ -14,6 +14,7 @@ import re
 import numpy as np
 import pandas as pd
 
+from catalog.checks import refuse_repeated_names
 from catalog.errors import InputError
 from catalog.readers import _Raw
 
@@ -289,15 +290,7 @@ def _check_psc_values(raw: _Raw, out: dict, es: dict, name_c: str, cols: dict) -
                     f"{raw.label}: row {i + 1}, column {col}: {raw.df[col].iloc[i]!r}; "
                     f"expected {what}"
                 )
-    names = pd.Series(out["name"])
-    dup = names.duplicated(keep=False).to_numpy()
-    if dup.any():
-        first = names[dup].iloc[0]
-        rows = np.flatnonzero((names == first).to_numpy())[:5] + 1
-        raise InputError(
-            f"{raw.label}: column {name_c}: {first!r} appears in rows "
-            f"{', '.join(map(str, rows))}; expected each source once"
-        )
+    refuse_repeated_names(pd.Series(out["name"]), raw.label, name_c)
 
 
 def normalise_psc(raw: _Raw, *, sky: str = "local", source: str | None = None) -> pd.DataFrame:

@@ -20,6 +20,7 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
+from catalog.atomic import sha256_file
 from catalog.errors import ServiceError
 
 
@@ -66,14 +67,6 @@ TIMEOUT_S = 20.0
 
 def _sha256_bytes(b: bytes) -> str:
     return hashlib.sha256(b).hexdigest()
-
-
-def _sha256_file(p: Path) -> str:
-    h = hashlib.sha256()
-    with open(p, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def cache_path(key: str) -> Path:
@@ -152,7 +145,7 @@ def resolve(key: str, path=None, *, download: bool = True, timeout_s: float = TI
     cached = cache_path(key)
     stale = ""
     if cached.exists():
-        if _sha256_file(cached) == spec.sha256:
+        if sha256_file(cached) == spec.sha256:
             return cached, f"{spec.what}: cached copy {cached}"
         cached.unlink()
         stale = "; the cached copy was corrupt and was removed"
@@ -161,7 +154,7 @@ def resolve(key: str, path=None, *, download: bool = True, timeout_s: float = TI
     root = shared_data_dir()
     if root is not None:
         local = root.joinpath(*spec.mirror)
-        if local.exists() and _sha256_file(local) == spec.sha256:
+        if local.exists() and sha256_file(local) == spec.sha256:
             return _write_cache(spec, local.read_bytes()), f"{spec.what}: local mirror {local}"
     why = "download not allowed"
     if download:

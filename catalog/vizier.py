@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import hashlib
 import json
 import re
 import warnings
@@ -18,7 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from catalog.atomic import atomic_path, atomic_write_text
+from catalog.atomic import atomic_path, atomic_write_text, sha256_file
 from catalog.conf import conf, vizier_cache_dir
 from catalog.errors import InputError, ServiceError
 from catalog.normalise import BANDS, normalise_psc, normalise_pscz
@@ -73,14 +72,6 @@ def _cache_paths(kind: str) -> tuple[Path, Path, Path]:
     return d / f"{stem}.parquet", d / f"{stem}.parquet.sha256", d / f"{stem}.json"
 
 
-def _sha256(p: Path) -> str:
-    h = hashlib.sha256()
-    with open(p, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def has_cached(kind: str = "psc") -> bool:
     """True when a cached download of ``kind`` ("psc" | "pscz") exists (not yet verified)."""
     data, sums, _ = _cache_paths(kind)
@@ -95,7 +86,7 @@ def _read_cache(kind: str) -> tuple[pd.DataFrame | None, str | None]:
     if not sums.exists():
         return None, f"cache {data} has no checksum file {sums.name}"
     want = sums.read_text().split()[0] if sums.read_text().split() else ""
-    got = _sha256(data)
+    got = sha256_file(data)
     if got != want:
         return None, f"cache {data} is corrupt (sha256 {got[:12]}... != {want[:12]}...)"
     try:
@@ -120,7 +111,7 @@ def _write_cache(kind: str, df: pd.DataFrame, server: str) -> None:
         plain = df.copy()
         plain.attrs = {}
         plain.to_parquet(tmp, index=False)
-    digest = _sha256(data)
+    digest = sha256_file(data)
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     atomic_write_text(
         meta_p,

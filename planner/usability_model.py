@@ -79,6 +79,13 @@ _KEYS = (
 )
 
 
+def _first_outside(values, axis, eps: float) -> float | None:
+    """The first of ``values`` outside ``[axis[0], axis[-1]]`` (by more than ``eps``), or None."""
+    v = np.asarray(values, float)
+    bad = (v < axis[0] - eps) | (v > axis[-1] + eps)
+    return float(v[bad].flat[0]) if np.any(bad) else None
+
+
 class UsabilityModel:
     """Tabulated ``P_use(snr, psi, rho)`` with a requirement axis.
 
@@ -264,8 +271,6 @@ class UsabilityModel:
         OutsideGridError
             A roll, requirement or SNR the grid does not cover (:meth:`check_range`).
         """
-        from planner.geometry import fold_phase_deg  # noqa: PLC0415
-
         req = self.requirement_arcmin if requirement_arcmin is None else requirement_arcmin
         step = self.step_arcmin if step_arcmin is None else step_arcmin
         snr, psi, rho, req, step = np.broadcast_arrays(
@@ -275,19 +280,8 @@ class UsabilityModel:
             np.asarray(req, float),
             np.asarray(step, float),
         )
-        if np.any(~np.isfinite(snr)) or np.any(~np.isfinite(psi)) or np.any(~np.isfinite(rho)):
-            raise InputError("usability: snr, psi_deg and rho_deg must be finite numbers")
-        if np.any(~(req > 0)):
-            raise InputError("usability: requirement_arcmin must be > 0")
-        if np.any(~(step > 0)):
-            raise InputError("usability: step_arcmin must be > 0")
-        self.check_range(snr=snr, rho_deg=rho, requirement_arcmin=req)
-        psi = fold_phase_deg(psi)
-        gap = self.gap_ratio(psi, step)
-        wide = gap > self._gap_c0
-        psi = self.equivalent_phase_deg(psi, step)
-        with np.errstate(divide="ignore"):
-            logs = np.log(np.where(snr > 0, snr, 1e-300))
+        self._check_query(snr, psi, rho, req, step)
+        logs, psi, gap, wide = self._passage_terms(snr, psi, step)
 
         def ev(axes, interp, second):
             pts = np.stack(
@@ -352,8 +346,6 @@ class UsabilityModel:
         >>> p.shape  # doctest: +SKIP
         (2, 2, 2)
         """
-        from planner.geometry import fold_phase_deg  # noqa: PLC0415
-
         step = self.step_arcmin if step_arcmin is None else step_arcmin
         snr, psi, step = np.broadcast_arrays(
             np.asarray(snr, float), np.asarray(psi_deg, float), np.asarray(step, float)
@@ -365,23 +357,12 @@ class UsabilityModel:
             [self.requirement_arcmin if q is None else q for q in np.atleast_1d(requirement_list)],
             dtype=float,
         ).reshape(-1)
-        if np.any(~np.isfinite(snr)) or np.any(~np.isfinite(psi)) or np.any(~np.isfinite(rho)):
-            raise InputError("usability: snr, psi_deg and rho_deg must be finite numbers")
-        if np.any(~(req > 0)):
-            raise InputError("usability: requirement_arcmin must be > 0")
-        if np.any(~(step > 0)):
-            raise InputError("usability: step_arcmin must be > 0")
-        self.check_range(snr=snr, rho_deg=rho, requirement_arcmin=req)
+        self._check_query(snr, psi, rho, req, step)
         n_r, n_q = rho.size, req.size
         out = np.zeros((n_r, n_q, snr.size))
         if snr.size == 0 or n_r == 0 or n_q == 0:
             return out.reshape((n_r, n_q) + shape)
-        psi = fold_phase_deg(psi)
-        gap = self.gap_ratio(psi, step)
-        wide = gap > self._gap_c0
-        psi = self.equivalent_phase_deg(psi, step)
-        with np.errstate(divide="ignore"):
-            logs = np.log(np.where(snr > 0, snr, 1e-300))
+        logs, psi, gap, wide = self._passage_terms(snr, psi, step)
 
         table = self._cached_pair_table("nominal", self._axes, self._table, rho, req)
         out[:] = self._bilinear_pairs(self._axes, table, logs, psi)
@@ -402,6 +383,30 @@ class UsabilityModel:
         np.clip(out, 0.0, 1.0, out=out)
         return out.reshape((n_r, n_q) + shape)
 
+    def _check_query(self, snr, psi, rho, req, step) -> None:
+        """The checks of a query (finite values, positive requirement and step, the grid's
+        range) shared by :meth:`__call__` and :meth:`evaluate_many`."""
+        if np.any(~np.isfinite(snr)) or np.any(~np.isfinite(psi)) or np.any(~np.isfinite(rho)):
+            raise InputError("usability: snr, psi_deg and rho_deg must be finite numbers")
+        if np.any(~(req > 0)):
+            raise InputError("usability: requirement_arcmin must be > 0")
+        if np.any(~(step > 0)):
+            raise InputError("usability: step_arcmin must be > 0")
+        self.check_range(snr=snr, rho_deg=rho, requirement_arcmin=req)
+
+    def _passage_terms(self, snr, psi, step):
+        """``(log snr, equivalent phase, gap ratio, wide)`` of each passage: the per-passage
+        work of :meth:`__call__` and :meth:`evaluate_many`, before any table."""
+        from planner.geometry import fold_phase_deg  # noqa: PLC0415
+
+        psi = fold_phase_deg(psi)
+        gap = self.gap_ratio(psi, step)
+        wide = gap > self._gap_c0
+        psi = self.equivalent_phase_deg(psi, step)
+        with np.errstate(divide="ignore"):
+            logs = np.log(np.where(snr > 0, snr, 1e-300))
+        return logs, psi, gap, wide
+
     def check_range(self, *, snr=None, rho_deg=None, requirement_arcmin=None) -> None:
         """Raise :class:`OutsideGridError` for any value the grid does not cover.
 
@@ -415,28 +420,23 @@ class UsabilityModel:
         """
         eps = 1e-9
         rho_ax, q_ax = self.rho_deg, self.requirement_axis_arcmin
-        if rho_deg is not None:
-            r = np.asarray(rho_deg, float)
-            bad = (r < rho_ax[0] - eps) | (r > rho_ax[-1] + eps)
-            if np.any(bad):
-                raise OutsideGridError(
-                    f"usability model: rho_deg = {float(r[bad].flat[0]):g} is outside the "
-                    f"model's roll grid ({rho_ax[0]:g} to {rho_ax[-1]:g} deg); build a model "
-                    "that covers it: `pointcal simulate --rho LO:HI:STEP` (Python: "
-                    "SimulationSettings(rho_deg=...), or usability.load_model(..., "
-                    "rho_deg=[...]) to extend the cached model)"
-                )
-        if requirement_arcmin is not None:
-            q = np.asarray(requirement_arcmin, float)
-            bad = (q < q_ax[0] - eps) | (q > q_ax[-1] + eps)
-            if np.any(bad):
-                raise OutsideGridError(
-                    f"usability model: requirement_arcmin = {float(q[bad].flat[0]):g} is "
-                    f"outside the model's requirement axis ({q_ax[0]:g} to {q_ax[-1]:g}'); "
-                    "build a model that covers it: SimulationSettings("
-                    "requirement_axis_arcmin=...) or usability.load_model(..., "
-                    "requirement_arcmin=[...])"
-                )
+        if rho_deg is not None and (r := _first_outside(rho_deg, rho_ax, eps)) is not None:
+            raise OutsideGridError(
+                f"usability model: rho_deg = {r:g} is outside the "
+                f"model's roll grid ({rho_ax[0]:g} to {rho_ax[-1]:g} deg); build a model "
+                "that covers it: `pointcal simulate --rho LO:HI:STEP` (Python: "
+                "SimulationSettings(rho_deg=...), or usability.load_model(..., "
+                "rho_deg=[...]) to extend the cached model)"
+            )
+        q = None if requirement_arcmin is None else _first_outside(requirement_arcmin, q_ax, eps)
+        if q is not None:
+            raise OutsideGridError(
+                f"usability model: requirement_arcmin = {q:g} is "
+                f"outside the model's requirement axis ({q_ax[0]:g} to {q_ax[-1]:g}'); "
+                "build a model that covers it: SimulationSettings("
+                "requirement_axis_arcmin=...) or usability.load_model(..., "
+                "requirement_arcmin=[...])"
+            )
         if snr is not None and self.snr[0] > self.detect_sigma * (1 + eps):
             x = np.asarray(snr, float)
             bad = (x > self.detect_sigma) & (x < self.snr[0] * (1 - eps))
