@@ -8,10 +8,10 @@ batches, with the reduced catalogue and the usability model scattered to every w
 once (:mod:`planner.sweep_dask`).
 
 Results are written as each batch of strategies finishes: ``<out>/parts/<key>.parquet``
-(atomically, :mod:`planner.sweep_parts`), by the worker that computed it when the workers share this machine
-(:func:`planner.sweep_dask.workers_are_local`), else by the client as the batch comes
-back, so an interrupted sweep loses no finished work and ``resume=True`` skips the strategies whose
-part file exists. ``<out>/parts/manifest.json`` records a fingerprint of the inputs
+(atomically, :mod:`planner.sweep_parts`), by the worker that computed it when the workers
+share this machine (:func:`planner.sweep_dask.workers_are_local`), else by the client as
+the batch comes back, so an interrupted sweep loses no finished work and ``resume=True``
+skips the strategies whose part file exists. ``<out>/parts/manifest.json`` records a fingerprint of the inputs
 (catalogue, instrument, model, rho and requirement lists, mission length); a resume with
 different inputs is refused rather than mixing two sweeps.
 
@@ -356,13 +356,11 @@ def run_sweep(
     # the label columns of every part, made once (the parts are row subsets): each column
     # has one type in every part, and a part costs a row selection instead of a DataFrame
     label_row = {k: i for i, k in enumerate(keys)}
-    all_labels = []
+    all_labels = label_table([label_of[k] for k in keys]) if todo else None
 
     def part_spec(batch_keys) -> PartSpec:
         members = [[(k, label_of[k]) for k, _ in groups[ck]] for ck in batch_keys]
         names = [k for m in members for k, _ in m]
-        if not all_labels:
-            all_labels.append(label_table([label_of[k] for k in keys]))
         rows = np.array([label_row[k] for k in names], dtype=np.int64)
         return PartSpec(
             parts_dir / part_name(names),
@@ -370,7 +368,7 @@ def run_sweep(
             rho_deg_list,
             requirement_list,
             np.asarray(default_complete),
-            all_labels[0].take(rows),
+            all_labels.take(rows),
         )
 
     def save(batch, written: bool = False) -> None:
