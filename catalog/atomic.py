@@ -141,7 +141,6 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     return Path(path)
 
 
-# ---------------------------------------------------------------------------- output sets
 def sha256_file(path: str | os.PathLike) -> str:
     """Hex SHA-256 of a file, read in 1 MiB blocks (the checksum kept beside a cached file)."""
     h = hashlib.sha256()
@@ -151,6 +150,7 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+# ---------------------------------------------------------------------------- output sets
 def _held_by_another(lock: Path) -> str | None:
     """None when no run holds ``lock``; else `` (pid N)`` (or ``""``) naming the holder."""
     try:
