@@ -70,6 +70,11 @@ REASON_NAMES = {
 def _log_expm1(x):
     """log(exp(x) - 1) without overflow for large x (x > 0)."""
     x = np.asarray(x, dtype=float)
+    if x.size and x.min() > 0.0 and x.max() <= 30.0:
+        # the usual case (every x small, none 0 or NaN): the same values as below, without
+        # the two masked passes, which cost more than the transcendental functions on
+        # the few hundred values of a likelihood evaluation
+        return np.log(np.expm1(x))
     big = x > 30.0
     with np.errstate(over="ignore", divide="ignore"):
         small_val = np.log(np.expm1(np.where(big, 1.0, x)))

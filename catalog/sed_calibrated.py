@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import tomllib
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 from importlib import resources
 
 import numpy as np
@@ -218,6 +218,31 @@ def log_lum60(s60_jy, dist_mpc) -> np.ndarray:
         return np.where(ok, np.log10(np.where(ok, lum, 1.0) / L60_REF_LSUN), np.nan)
 
 
+#: Largest ratio array whose colour temperature :func:`_colour_temperature` keeps.
+_COLOUR_CACHE_MAX = 1 << 16
+
+
+def _colour_temperature(r):
+    """The beta = 2 colour temperature ``T*`` of the 60/100 ratios ``r`` (read-only).
+
+    It depends on the data alone, not on the parameters, and a fit asks for it for the
+    same three flux arrays (the likelihood and its two finite-difference derivatives) in
+    each of thousands of evaluations: the last few are kept (small arrays only).
+    """
+    r = np.ascontiguousarray(r, dtype=float)
+    if r.size > _COLOUR_CACHE_MAX:
+        return sed.temperature_from_ratio(r, _NU60, _NU100, 2.0)
+    return _colour_temperature_of(r.tobytes(), r.shape)
+
+
+@lru_cache(maxsize=8)
+def _colour_temperature_of(key: bytes, shape: tuple):
+    t, ok = sed.temperature_from_ratio(np.frombuffer(key).reshape(shape), _NU60, _NU100, 2.0)
+    t.flags.writeable = False
+    ok.flags.writeable = False
+    return t, ok
+
+
 def components(theta, s60, s100, s25_limit, z=0.0, log_lum=np.nan) -> CalibratedFit:
     """Warm and cold components of the model ``theta`` for each galaxy (vectorised).
 
@@ -251,7 +276,7 @@ def components(theta, s60, s100, s25_limit, z=0.0, log_lum=np.nan) -> Calibrated
     good = np.isfinite(s60) & np.isfinite(s100) & (s60 > 0) & (s100 > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         r = np.where(good, s60 / s100, np.nan)
-        t_star, ok_star = sed.temperature_from_ratio(r, _NU60, _NU100, 2.0)
+        t_star, ok_star = _colour_temperature(r)
         u = np.log(np.where(ok_star, t_star, _T_REF_K) * zz / _T_REF_K)
         tc = np.exp(ln_t0 + g * u + d_t * lim + h_t * ell) / zz
         tc = np.clip(tc, sed.T_MIN_K, sed.T_WARM_MAX_K / 2)
@@ -527,11 +552,13 @@ class CrossValidation:
     held_out_nll: list = field(default_factory=list)
 
 
-def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_params):
+def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_params, executor=None):
     """k-fold cross-validation: each galaxy is predicted by a model fitted without it.
 
     Folds are a seeded random partition of the galaxies. ``fit(sample) -> CalibratedParams``
-    is the fitter (the default :func:`fit_params`).
+    is the fitter (the default :func:`fit_params`). ``executor`` (optional, a
+    :class:`concurrent.futures.Executor`, e.g. from :func:`fit_executor`) runs the k fits
+    side by side; each fit is deterministic, so the result is the same either way.
 
     Returns
     -------
@@ -546,10 +573,13 @@ def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_para
     pred = np.full(sample.meas_jy.shape, np.nan)
     sig = np.full(sample.meas_jy.shape, np.nan)
     trained, params, nll = [], [], []
-    for j in range(int(k)):
-        train, test = np.flatnonzero(fold != j), np.flatnonzero(fold == j)
-        tr = sample.subset(train)
-        p = fit(tr)
+    train_sets = [sample.subset(np.flatnonzero(fold != j)) for j in range(int(k))]
+    if executor is None:
+        fitted = [fit(tr) for tr in train_sets]
+    else:
+        fitted = list(executor.map(fit, train_sets))
+    for j, (tr, p) in enumerate(zip(train_sets, fitted, strict=True)):
+        test = np.flatnonzero(fold == j)
         te = sample.subset(test)
         pj, sj = predict_sigma_ln(p, sample.nu_hz, te.s60, te.s100, te.e60, te.e100,
                                   te.s25_limit, te.z, te.log_lum)  # fmt: skip
@@ -560,3 +590,23 @@ def cross_validate(sample: FitSample, *, k: int = 5, seed: int = 0, fit=fit_para
         trained.append(tr.ids.copy())
         params.append(p)
     return CrossValidation(pred, sig, fold, trained, params, nll)
+
+
+def fit_executor(max_fits: int, processes: int | None = None):
+    """A process pool for up to ``max_fits`` independent fits, or None to fit one by one.
+
+    ``processes``: at most this many (default: the machine's cores); None is returned
+    when that leaves one process (nothing to gain). A fit is seconds to minutes of CPU on
+    a few hundred galaxies, so a fresh interpreter per process costs little.
+    """
+    import multiprocessing
+    import os
+    from concurrent.futures import ProcessPoolExecutor
+
+    if processes is not None and int(processes) < 1:
+        raise InputError(f"processes: got {processes}; expected at least 1")
+    n = min(int(max_fits), int(processes or os.cpu_count() or 1))
+    if n < 2:
+        return None
+    # spawn, not fork: the caller may hold threads (a progress bar, a plotting backend)
+    return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))

@@ -514,8 +514,14 @@ def _cv_predict(cv, sample, nu_hz):
     return out
 
 
-def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fit=None):
+def validate_calibrated(
+    dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fit=None, processes=None
+):
     """Calibrated-model rows: DustPedia cross-validated, H-ATLAS independent.
+
+    The ``k_folds + 1`` fits (the folds and all of DustPedia) run side by side in up to
+    ``processes`` processes (default: the machine's cores) with the default fitter; a
+    ``fit`` given here runs in this process.
 
     Returns
     -------
@@ -523,14 +529,21 @@ def validate_calibrated(dp: _Set, ha: _Set, *, k_folds=K_FOLDS, seed=CV_SEED, fi
         ``info`` holds the parameters fitted on all of DustPedia (used for H-ATLAS), the
         fold sizes and the evaluation scheme.
     """
-    fit = cal.fit_params if fit is None else fit
     sample, idx = dp.fit_sample()
-    cv = cal.cross_validate(sample, k=k_folds, seed=seed, fit=fit)
+    pool = cal.fit_executor(int(k_folds) + 1, processes) if fit is None else None
+    fit = cal.fit_params if fit is None else fit
+    if pool is None:
+        cv = cal.cross_validate(sample, k=k_folds, seed=seed, fit=fit)
+        full = fit(sample)
+    else:
+        with pool:
+            full_f = pool.submit(fit, sample)
+            cv = cal.cross_validate(sample, k=k_folds, seed=seed, fit=fit, executor=pool)
+            full = full_f.result()
     spire = {f: _cv_predict(cv, sample, nu) for f, (_c, nu, _v, _e) in dp.spire.items()}
     d_rows, d_plots = _calibrated_rows(
         dp, cv.pred_jy, idx, f"{k_folds}-fold cross-validation (seed {seed})", spire
     )
-    full = fit(sample)
     hs, hidx = ha.fit_sample()
     pred_h = cal.predict_jy(full, hs.nu_hz, hs.s60, hs.s100, hs.s25_limit, hs.z, hs.log_lum)
     h_rows, h_plots = _calibrated_rows(
@@ -663,6 +676,7 @@ def run_validation(
     k_folds: int = K_FOLDS,
     cv_seed: int = CV_SEED,
     download: bool = True,
+    processes: int | None = None,
 ) -> dict:
     """Predicted / measured submm fluxes of real galaxies.
 
@@ -690,6 +704,9 @@ def run_validation(
         Folds and partition seed of the DustPedia cross-validation.
     download : bool
         Allow downloading a file that is neither given nor cached.
+    processes : int, optional
+        Processes for the calibrated model's fits (default: the machine's cores; 1 fits
+        them one by one in this process). The result is the same either way.
 
     Returns
     -------
@@ -750,7 +767,7 @@ def run_validation(
     if sed_model == "calibrated":
         tick("calibrated fits", 2)
         c_rows, cd_plots, ch_plots, info = validate_calibrated(
-            dp, ha, k_folds=k_folds, seed=cv_seed
+            dp, ha, k_folds=k_folds, seed=cv_seed, processes=processes
         )
         report["sets"] += c_rows
         report["calibrated"] = info

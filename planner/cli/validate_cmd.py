@@ -32,6 +32,12 @@ def add_validate(catalog_app: typer.Typer) -> None:
             "by side with the 2003 model.",
         ),
         folds: int = typer.Option(5, "--folds", help="Folds of the cross-validation."),
+        processes: int | None = typer.Option(
+            None,
+            "--processes",
+            min=1,
+            help="Processes for the calibrated model's fits (default: one per core).",
+        ),
         plot_dir: Path = typer.Option(
             Path("reports/validation"), "--plot-dir", help="Folder for the scatter plots."
         ),
@@ -54,7 +60,7 @@ def add_validate(catalog_app: typer.Typer) -> None:
 
             report = run_validation(
                 dustpedia, hatlas, plot_dir=plot_dir, band=band, progress=on_stage,
-                sed_model=sed, k_folds=folds,
+                sed_model=sed, k_folds=folds, processes=processes,
             )  # fmt: skip
         if json_out:
             print_json(report)

@@ -181,3 +181,15 @@ def test_round_trips_property(log_nw, tw, log_nc, t_grey):
     )
     assert g.ok[0] and g.t_k[0] == pytest.approx(t_grey, rel=1e-6)
     assert g.n[0] == pytest.approx(3.0, rel=1e-6)
+
+
+def test_log_expm1_same_on_every_path():
+    small = np.array([1e-8, 0.5, 3.0, 29.9])
+    # the small values alone, then beside values the large-x form takes (and a NaN)
+    mixed = np.concatenate([small, [30.5, 200.0, np.nan]])
+    np.testing.assert_array_equal(sed._log_expm1(small), sed._log_expm1(mixed)[:4])
+    np.testing.assert_allclose(sed._log_expm1(small), np.log(np.expm1(small)), rtol=1e-15)
+    # large x: log(e^x - 1) = x + log(1 - e^-x)
+    np.testing.assert_allclose(sed._log_expm1(mixed)[4:6], [30.5 - np.exp(-30.5), 200.0],
+                               rtol=1e-15)  # fmt: skip
+    assert np.isnan(sed._log_expm1(mixed)[6])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -110,6 +112,42 @@ def test_prediction_uncertainty_matches_the_scatter_of_held_out_galaxies():
     )
     assert np.std(pull) == pytest.approx(1.0, abs=0.15)
     assert abs(np.median(pull)) < 0.15
+
+
+def test_colour_temperature_is_kept_by_content_and_read_only():
+    nu60, nu100 = sed.IRAS_NU_HZ[60], sed.IRAS_NU_HZ[100]
+    r = np.array([0.3, 0.5, 0.8, np.nan])
+    ref, ok_ref = sed.temperature_from_ratio(r, nu60, nu100, 2.0)
+    for x in (r, r[::-1].copy(), r.copy()):  # same shape, other values; then a copy
+        t, ok = cal._colour_temperature(x)
+        ref_x, _ = sed.temperature_from_ratio(x, nu60, nu100, 2.0)
+        np.testing.assert_array_equal(t, ref_x)
+    np.testing.assert_array_equal(ok, ok_ref)
+    with pytest.raises(ValueError):
+        t[0] = 1.0  # a caller cannot change what the next one gets
+
+
+def test_cross_validation_in_a_pool_of_processes_is_the_same():
+    sample = _galaxies(60, seed=5)
+    # a real fit (two free parameters, to keep it short), picklable for the pool
+    free = ("ln_t0_k", "share0")
+    fit = functools.partial(cal.fit_params, fixed=[k for k in cal.PARAM_NAMES if k not in free])
+    here = cal.cross_validate(sample, k=3, seed=11, fit=fit)
+    pool = cal.fit_executor(3, processes=2)
+    assert pool is not None
+    with pool:
+        there = cal.cross_validate(sample, k=3, seed=11, fit=fit, executor=pool)
+    # each fit is deterministic: the same parameters and predictions, to the bit
+    for a, b in zip(here.params, there.params, strict=True):
+        np.testing.assert_array_equal(a.theta, b.theta)
+    np.testing.assert_array_equal(here.pred_jy, there.pred_jy)
+    np.testing.assert_array_equal(here.sigma_ln, there.sigma_ln)
+    assert here.held_out_nll == there.held_out_nll
+    # the fits differ from fold to fold (each saw other galaxies)
+    assert len({tuple(p.theta) for p in here.params}) == 3
+    assert cal.fit_executor(4, processes=1) is None  # one process: fitted in this one
+    with pytest.raises(InputError, match="processes"):
+        cal.fit_executor(4, processes=0)
 
 
 def test_cross_validation_never_scores_a_galaxy_with_a_model_that_saw_it():

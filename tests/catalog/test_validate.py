@@ -416,8 +416,9 @@ def test_calibrated_rows_are_held_out_and_side_by_side(tmp_path, monkeypatch):
         return real_fit(sample)
 
     monkeypatch.setattr(cal, "fit_params", spy)
+    # (one process: the spy sees every fit)
     rep = run_validation(dpp, hap, band=False, sed_model="calibrated", k_folds=3,
-                         plot_dir=tmp_path / "plots")  # fmt: skip
+                         plot_dir=tmp_path / "plots", processes=1)  # fmt: skip
     assert len(seen) == 4  # 3 folds + the fit on all DustPedia galaxies used for H-ATLAS
     dp_ids = {f"D{i}" for i in range(120)}
     for s in seen:
