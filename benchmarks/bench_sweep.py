@@ -22,6 +22,9 @@ sweep`` starts its cluster inside the sweep). The load average is printed at
 the start and the end: on a shared machine the wall times say little, the CPU seconds
 and the projection more. First, the CPU time of one strategy in one process (no Dask).
 With ``--n`` below 1,000 the time for 1,000 is extrapolated from the rate (said so).
+Then the machine's own ceiling: the same per-strategy work on 200 strategies in 1 and in 2
+plain processes started together (no Dask; ``--no-ceiling`` skips it): what 2 workers can
+gain at most on this machine and at this load.
 """
 
 from __future__ import annotations
@@ -104,6 +107,53 @@ def one_process_cpu(cat, strategies, inst, model, mission_days: float, n: int = 
     }
 
 
+def _plain_worker(payload, barrier, out) -> None:
+    """One plain process of :func:`plain_processes`: warm, wait for the others, time."""
+    from planner import sweep
+
+    sky, strategies, model, mission_days = payload
+    sweep.strategy_counts(sky, strategies[0], model, RHOS, REQS, mission_days)  # warm
+    barrier.wait()  # the processes time their loops side by side
+    t0, c0 = time.perf_counter(), time.process_time()
+    for s in strategies:
+        sweep.strategy_counts(sky, s, model, RHOS, REQS, mission_days)
+    out.put((time.perf_counter() - t0, time.process_time() - c0))
+
+
+def plain_processes(cat, strategies, inst, model, mission_days: float, n: int = 200) -> dict:
+    """The sweep's kernel in 1 and in 2 plain processes (no Dask) side by side.
+
+    ``n`` strategies spread over the grid; with 2 processes each takes every other one.
+    Returns ``{k: (wall s, CPU s)}``: the wall time is the slowest process's loop (they
+    start it together). What two processes of the same numpy work gain on this machine is
+    the ceiling of what two workers can.
+    """
+    import multiprocessing as mp
+
+    from planner import sweep
+
+    sky = sweep.prepare_sky(sweep.usable_sources(cat, inst, model), inst)
+    sent = model.for_pairs(RHOS, REQS)
+    pick = [strategies[i] for i in np.linspace(0, len(strategies) - 1, n).astype(int)]
+    ctx = mp.get_context("spawn")
+    res = {}
+    for k in (1, 2):
+        barrier, out = ctx.Barrier(k), ctx.Queue()
+        procs = [
+            ctx.Process(
+                target=_plain_worker, args=((sky, pick[i::k], sent, mission_days), barrier, out)
+            )
+            for i in range(k)
+        ]
+        for p in procs:
+            p.start()
+        got = [out.get() for _ in procs]
+        for p in procs:
+            p.join()
+        res[k] = (max(w for w, _ in got), sum(c for _, c in got))
+    return res
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000, help="strategies (<= 1000)")
@@ -114,6 +164,11 @@ def main() -> int:
         "--quick-model",
         action="store_true",
         help="use the quick usability grid instead of the default settings",
+    )
+    ap.add_argument(
+        "--no-ceiling",
+        action="store_true",
+        help="skip timing the kernel in 1 and 2 plain processes (no Dask)",
     )
     args = ap.parse_args()
 
@@ -147,6 +202,15 @@ def main() -> int:
         f"{one['strategy_ms'] / 2:.1f} s on 2 idle cores"
     )
 
+    if not args.no_ceiling:
+        plain = plain_processes(cat, strategies, inst, model, args.mission_days)
+        (w1, c1), (w2, c2) = plain[1], plain[2]
+        print(
+            f"the same kernel in plain processes (no Dask), 200 strategies: 1 process "
+            f"{w1:.2f} s ({c1 / 200 * 1e3:.1f} ms CPU/strategy), 2 side by side {w2:.2f} s "
+            f"({c2 / 200 * 1e3:.1f} ms): {w1 / w2:.2f}x, the most 2 workers can gain here; "
+            f"load average {_load()}"
+        )
     results = {}
     for w in [int(x) for x in args.workers.split(",")]:
         t_start = time.perf_counter()
