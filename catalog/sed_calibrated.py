@@ -596,7 +596,8 @@ def fit_executor(max_fits: int, processes: int | None = None):
     """A process pool for up to ``max_fits`` independent fits, or None to fit one by one.
 
     ``processes``: at most this many (default: the machine's cores); None is returned
-    when that leaves one process (nothing to gain). A fit is seconds to minutes of CPU on
+    when that leaves one process (nothing to gain), or in a daemonic process (which may
+    not start any). A fit is seconds to minutes of CPU on
     a few hundred galaxies, so a fresh interpreter per process costs little.
     """
     import multiprocessing
@@ -606,7 +607,8 @@ def fit_executor(max_fits: int, processes: int | None = None):
     if processes is not None and int(processes) < 1:
         raise InputError(f"processes: got {processes}; expected at least 1")
     n = min(int(max_fits), int(processes or os.cpu_count() or 1))
-    if n < 2:
+    if n < 2 or multiprocessing.current_process().daemon:
+        # (a daemonic process, e.g. a pool's worker, may not start processes of its own)
         return None
     # spawn, not fork: the caller may hold threads (a progress bar, a plotting backend)
     return ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn"))

@@ -148,6 +148,12 @@ def test_cross_validation_in_a_pool_of_processes_is_the_same():
     assert cal.fit_executor(4, processes=1) is None  # one process: fitted in this one
     with pytest.raises(InputError, match="processes"):
         cal.fit_executor(4, processes=0)
+    # in a multiprocessing pool's worker (daemonic: it may not start processes), the fits
+    # run in that worker
+    import multiprocessing
+
+    with multiprocessing.get_context("spawn").Pool(1) as mp_pool:
+        assert mp_pool.apply(cal.fit_executor, (4, 2)) is None
 
 
 def test_cross_validation_never_scores_a_galaxy_with_a_model_that_saw_it():
