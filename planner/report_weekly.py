@@ -245,17 +245,20 @@ def _fig_map(crossings: pd.DataFrame, title: str) -> bytes:
             format="%.3g",
             **kw,
         )
-        hp.graticule(dpar=30, dmer=60, alpha=0.4)
+        # the map's own axes draw the overlays: healpy's module-level graticule, projplot
+        # and projtext redraw the whole figure after each call (~0.1 s each, 1.3 s here)
+        ax = plt.gca()
+        ax.graticule(dpar=30, dmer=60, alpha=0.4)
         lon = np.linspace(-179.9, 179.9, 361)
-        hp.projplot(lon, np.zeros_like(lon), "-", color="#2a9d8f", lw=1.6, lonlat=True)
+        ax.projplot(lon, np.zeros_like(lon), "-", color="#2a9d8f", lw=1.6, lonlat=True)
         for el, eb in _split_at_wrap(*_ecliptic_in_galactic()):
-            hp.projplot(el, eb, "--", color="#1d4ed8", lw=1.6, lonlat=True)
+            ax.projplot(el, eb, "--", color="#1d4ed8", lw=1.6, lonlat=True)
         for l_deg in (120, 60, 0, -60, -120):
-            hp.projtext(
+            ax.projtext(
                 l_deg, -4, f"{l_deg % 360:g}°", lonlat=True, fontsize=8, ha="center", va="top"
             )
         for b_deg in (-60, -30, 30, 60):
-            hp.projtext(179.5, b_deg, f"{b_deg:+g}°", lonlat=True, fontsize=8, ha="left")
+            ax.projtext(179.5, b_deg, f"{b_deg:+g}°", lonlat=True, fontsize=8, ha="left")
     fig = plt.gcf()
     fig.text(0.5, 0.16, "galactic longitude l (increasing to the left)", ha="center", fontsize=9)
     fig.text(0.0, 0.55, "galactic latitude b", rotation=90, va="center", fontsize=9)
