@@ -597,8 +597,13 @@ def fit_executor(max_fits: int, processes: int | None = None):
 
     ``processes``: at most this many (default: the machine's cores); None is returned
     when that leaves one process (nothing to gain), or in a daemonic process (which may
-    not start any). A fit is seconds to minutes of CPU on
-    a few hundred galaxies, so a fresh interpreter per process costs little.
+    not start any). A fit is seconds to minutes of CPU on a few hundred galaxies, so a
+    fresh interpreter per process costs little.
+
+    Examples
+    --------
+    >>> pool = fit_executor(6)  # doctest: +SKIP
+    >>> cv = cross_validate(sample, k=5, executor=pool)  # doctest: +SKIP
     """
     import multiprocessing
     import os
