@@ -36,7 +36,8 @@ def add_validate(catalog_app: typer.Typer) -> None:
             None,
             "--processes",
             min=1,
-            help="Processes for the calibrated model's fits (default: one per core).",
+            help="Processes for the calibrated model's fits (default: one per core; the "
+            "numbers are the same with any).",
         ),
         plot_dir: Path = typer.Option(
             Path("reports/validation"), "--plot-dir", help="Folder for the scatter plots."

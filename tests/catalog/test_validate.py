@@ -468,7 +468,8 @@ def test_cli_calibrated_table(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def real_calibrated(shared_data, tmp_path_factory):
-    return run_validation(band=False, sed_model="calibrated", k_folds=3,
+    # (the fits side by side, one process per core)
+    return run_validation(band=False, sed_model="calibrated", k_folds=3, processes=None,
                           plot_dir=tmp_path_factory.mktemp("cplots"))  # fmt: skip
 
 
