@@ -11,9 +11,9 @@ Results are written as each batch of strategies finishes: ``<out>/parts/<key>.pa
 (atomically, :mod:`planner.sweep_parts`), by the worker that computed it when the workers
 share this machine (:func:`planner.sweep_dask.workers_are_local`), else by the client as
 the batch comes back, so an interrupted sweep loses no finished work and ``resume=True``
-skips the strategies whose part file exists. ``<out>/parts/manifest.json`` records a fingerprint of the inputs
-(catalogue, instrument, model, rho and requirement lists, mission length); a resume with
-different inputs is refused rather than mixing two sweeps.
+skips the strategies whose part file exists. ``<out>/parts/manifest.json`` records a
+fingerprint of the inputs (catalogue, instrument, model, rho and requirement lists, mission
+length); a resume with different inputs is refused rather than mixing two sweeps.
 
 Outputs in ``out_dir`` (:mod:`planner.sweep_tables`):
 

@@ -420,7 +420,8 @@ class UsabilityModel:
         """
         eps = 1e-9
         rho_ax, q_ax = self.rho_deg, self.requirement_axis_arcmin
-        if rho_deg is not None and (r := _first_outside(rho_deg, rho_ax, eps)) is not None:
+        r = None if rho_deg is None else _first_outside(rho_deg, rho_ax, eps)
+        if r is not None:
             raise OutsideGridError(
                 f"usability model: rho_deg = {r:g} is outside the "
                 f"model's roll grid ({rho_ax[0]:g} to {rho_ax[-1]:g} deg); build a model "
