@@ -75,6 +75,7 @@ from typing import Any
 import numpy as np
 
 from catalog.errors import InputError
+from catalog.provenance import pointcal_version
 from planner.pair_search import SearchContext, all_rows, cross_scan, estimate_pairs, select_pairs
 from planner.simulation_settings import (  # the settings' public names, re-exported
     ARCMIN,
@@ -94,6 +95,22 @@ from planner.simulation_settings import (  # the settings' public names, re-expo
     SimulationSettings,
     default_snr_grid,
 )
+
+#: Raised with any change to the simulation that changes its results for the same settings
+#: (a fix, another estimator or random stream): the usability cache then rebuilds the
+#: models simulated by the code before, which an unchanged settings hash cannot tell apart.
+SIMULATION_VERSION = 1
+
+
+def code_version() -> str:
+    """The code a simulation's results depend on: pointcal's version and ``SIMULATION_VERSION``.
+
+    Examples
+    --------
+    >>> code_version().endswith(f"simulation {SIMULATION_VERSION}")
+    True
+    """
+    return f"pointcal {pointcal_version()}, simulation {SIMULATION_VERSION}"
 
 
 @dataclass
@@ -134,6 +151,9 @@ class SimulationResult:
     gap_arcmin: np.ndarray | None = None
     p_use_ext: np.ndarray | None = None
     area_frac_ext: np.ndarray | None = None
+    #: the code that simulated it (:func:`code_version`): a cached model of other code is
+    #: rebuilt
+    code_version: str = ""
 
     # -- pooled summaries --------------------------------------------------------------
     def area_weights(self, weighting: str | None = None) -> np.ndarray:
@@ -232,6 +252,7 @@ class SimulationResult:
             "instrument": self.instrument_name,
             "instrument_hash": self.instrument_hash,
             "settings_hash": self.settings_hash,
+            "code_version": self.code_version,
             "settings": st.to_dict() | {"step_arcmin": self.step_arcmin},
         }
 
@@ -639,6 +660,7 @@ def _run_core(instrument, st, phases, step_arcmin, progress, workers=1) -> Simul
         cross_mae_arcsec=cm,
         separation_area_frac=sep_area,
         sums=sums,
+        code_version=code_version(),
     )
 
 
@@ -658,8 +680,10 @@ __all__ = [
     "S12_MODES",
     "SEARCHES",
     "SNR_NODES_PER_OCTAVE",
+    "SIMULATION_VERSION",
     "SimulationResult",
     "SimulationSettings",
+    "code_version",
     "default_snr_grid",
     "result_tables",
     "run_simulation",

@@ -146,6 +146,7 @@ def write_outputs(result: SimulationResult, model, out_dir) -> dict[str, Any]:
     prov = version_info() | {
         k: settings[k] for k in ("settings_hash", "instrument", "instrument_hash")
     }
+    prov["code_version"] = result.code_version
     atomic_write_text(out / "provenance.json", dumps_json(prov) + "\n")
     paths["provenance"] = out / "provenance.json"
     paths.update(write_plots(result, out))

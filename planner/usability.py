@@ -4,7 +4,8 @@
 interpolated) is defined in :mod:`planner.usability_model` and importable from here.
 This module finds the model to plan with: :func:`load_model` (a file, or the cache, or a
 simulation; extended to cover the rolls and requirements asked for),
-:func:`get_or_build` (the cache keyed by the simulation settings' hash),
+:func:`get_or_build` (the cache keyed by the simulation settings' hash; a model
+simulated by other code is rebuilt, :func:`cached_model`),
 :func:`covering_settings`, :func:`model_path`, :func:`check_compatible` and
 :func:`quick_settings` (a small grid for tests and ``pointcal run --quick``).
 """
@@ -23,6 +24,7 @@ __all__ = [
     "MAX_EXTRA_NODES",
     "OutsideGridError",
     "UsabilityModel",
+    "cached_model",
     "check_compatible",
     "covering_settings",
     "get_or_build",
@@ -204,12 +206,43 @@ def load_model(
     return model
 
 
+def cached_model(instrument, settings=None, cache_dir=None) -> UsabilityModel | None:
+    """The cached model for ``instrument``/``settings`` if it is current, else None.
+
+    Current: readable, simulated with these settings for this instrument (both hashes),
+    and by this code (:func:`planner.simulation.code_version`; a model of another pointcal
+    version or simulation is stale even when the settings are the same).
+
+    Examples
+    --------
+    >>> from planner.instrument import Instrument
+    >>> cached_model(Instrument.load("planck-hfi-857"), quick_settings(), "/nonexistent")
+    """
+    from planner.simulation import SimulationSettings, code_version  # noqa: PLC0415
+
+    st = settings or SimulationSettings()
+    path = model_path(instrument, st, cache_dir)
+    if not path.is_file():
+        return None
+    try:
+        model = UsabilityModel.load(path)
+    except InputError:
+        return None  # unreadable: rebuilt by get_or_build
+    current = (
+        model.settings_hash == st.hash(instrument)
+        and model.instrument_hash == instrument.hash()
+        and model.code_version == code_version()
+    )
+    return model if current else None
+
+
 def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) -> UsabilityModel:
     """The usability model for ``instrument``/``settings``: from the cache, or simulated.
 
     The cache file is ``<cache_dir>/<settings hash>.npz`` (default
     ``catalog.paths.cache_dir()/usability``; ``POINTCAL_CACHE_DIR`` moves it).  A cached
-    file that cannot be read or whose hashes do not match is rebuilt.
+    file that is not current (:func:`cached_model`: unreadable, other hashes, or simulated
+    by other code) is rebuilt and replaced.
 
     Examples
     --------
@@ -219,15 +252,10 @@ def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) ->
     from planner.simulation import SimulationSettings, run_simulation  # noqa: PLC0415
 
     st = settings or SimulationSettings()
+    model = cached_model(instrument, st, cache_dir)
+    if model is not None:
+        return model
     path = model_path(instrument, st, cache_dir)
-    h = st.hash(instrument)
-    if path.is_file():
-        try:
-            model = UsabilityModel.load(path)
-            if model.settings_hash == h and model.instrument_hash == instrument.hash():
-                return model
-        except InputError:
-            pass  # unreadable cache: rebuild below
     result = run_simulation(instrument, st, progress=progress)
     model = UsabilityModel.from_result(result)
     path.parent.mkdir(parents=True, exist_ok=True)

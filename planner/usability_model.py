@@ -104,6 +104,9 @@ class UsabilityModel:
         Spin-axis step the table was simulated with.
     detect_sigma : float
         Detection threshold of criterion (i) (the SNR below which P_use is 0).
+    code_version : str
+        The code that simulated the table (``planner.simulation.code_version()``; empty
+        when not known): the cache rebuilds a model of other code.
 
     Examples
     --------
@@ -130,6 +133,7 @@ class UsabilityModel:
         area_frac=None,
         gap_ext_ratio=None,
         grid_ext=None,
+        code_version: str = "",
     ):
         self.snr = np.asarray(snr, dtype=float)
         self.psi_deg = np.asarray(psi_deg, dtype=float)
@@ -151,6 +155,7 @@ class UsabilityModel:
         self.requirement_arcmin = float(requirement_arcmin)
         self.step_arcmin = float(step_arcmin)
         self.detect_sigma = float(detect_sigma)
+        self.code_version = str(code_version)
         self.area_frac = None if area_frac is None else np.asarray(area_frac, dtype=float)
         g = np.zeros(0) if gap_ext_ratio is None else np.asarray(gap_ext_ratio, dtype=float)
         self.gap_ext_ratio = g.reshape(-1)
@@ -186,6 +191,7 @@ class UsabilityModel:
             area_frac=np.transpose(result.area_frac, (0, 2, 1)),  # (snr, psi, rho)
             gap_ext_ratio=getattr(result, "gap_ext_ratio", None),
             grid_ext=getattr(result, "p_use_ext", None),
+            code_version=getattr(result, "code_version", ""),
         )
 
     def _build_interp(self) -> None:
@@ -601,6 +607,7 @@ class UsabilityModel:
             area_frac=area,
             gap_ext_ratio=self.gap_ext_ratio if self.grid_ext is not None else None,
             grid_ext=cut(self.grid_ext),
+            code_version=self.code_version,
         )
 
     # -- persistence -------------------------------------------------------------------
@@ -626,6 +633,7 @@ class UsabilityModel:
             requirement_arcmin=np.float64(self.requirement_arcmin),
             step_arcmin=np.float64(self.step_arcmin),
             detect_sigma=np.float64(self.detect_sigma),
+            code_version=np.array(self.code_version),
             **extra,
         )
         with atomic_path(path) as tmp:
@@ -676,6 +684,8 @@ class UsabilityModel:
             area_frac=d.get("area_frac"),
             gap_ext_ratio=d.get("gap_ext_ratio"),
             grid_ext=d.get("grid_ext"),
+            # (absent from files written before it was recorded: not known)
+            code_version=str(d.get("code_version", "")),
         )
 
     def __repr__(self) -> str:

@@ -175,7 +175,7 @@ def check_seed(seed: int | None, name: str = "--seed") -> int | None:
 def announce_model_build(
     instrument, settings=None, *, rho_deg=None, requirement_arcmin=None
 ) -> bool:
-    """Say on stderr when the usability model is not cached and will be simulated now.
+    """Say on stderr when no current usability model is cached and one will be simulated now.
 
     Returns True when a build is announced.  The simulation takes minutes; without this
     line a command would sit silent while it runs (the progress bar only shows on a
@@ -192,9 +192,9 @@ def announce_model_build(
                 settings, rho_deg=rho_deg, requirement_arcmin=requirement_arcmin
             )
         path = usability.model_path(instrument, settings)
+        if usability.cached_model(instrument, settings) is not None:
+            return False
     except Exception:  # noqa: BLE001 - a notice must never stop a command
-        return False
-    if path.is_file():
         return False
     err_console.print(
         f"building the usability model for {instrument.name} ({channel_label(instrument)}): "

@@ -107,6 +107,18 @@ def test_plan_weekly_says_when_it_builds_a_model(tmp_path, capsys, monkeypatch, 
     assert "channel 545 GHz" in captured.out
 
 
+def _current_model(inst, settings):
+    """A small model that the cache takes as current for ``inst``/``settings``."""
+    from planner.simulation import code_version
+
+    return usability.UsabilityModel(
+        [5.0, 50.0], [0.0, 90.0], [0.0, 1.0], [4.4], np.full((2, 2, 2, 1), 0.5),
+        settings=settings.to_dict(), settings_hash=settings.hash(inst),
+        instrument_name=inst.name, instrument_hash=inst.hash(), requirement_arcmin=4.4,
+        step_arcmin=2.5, code_version=code_version(),
+    )  # fmt: skip
+
+
 def test_announce_model_build_only_when_the_model_is_not_cached(tmp_path, monkeypatch, capsys):
     from planner.cli._common import announce_model_build
 
@@ -119,7 +131,11 @@ def test_announce_model_build_only_when_the_model_is_not_cached(tmp_path, monkey
     cached = usability.model_path(inst, quick)
     assert str(cached) in err.replace("\n", "")
     cached.parent.mkdir(parents=True)
+    # a file that is not a current model (here: empty) is rebuilt, so announced
     cached.write_bytes(b"")
+    assert announce_model_build(inst, quick) is True
+    capsys.readouterr()
+    _current_model(inst, quick).save(cached)
     assert announce_model_build(inst, quick) is False
     assert capsys.readouterr().err == ""
     # other settings are another cache file: announced again

@@ -200,7 +200,7 @@ def test_save_load_round_trip(model, tmp_path):
     for attr in ("snr", "psi_deg", "rho_deg", "requirement_axis_arcmin", "grid"):
         np.testing.assert_array_equal(getattr(m2, attr), getattr(model, attr))
     for attr in ("settings_hash", "instrument_name", "instrument_hash", "requirement_arcmin",
-                 "step_arcmin", "settings"):  # fmt: skip
+                 "step_arcmin", "settings", "code_version"):  # fmt: skip
         assert getattr(m2, attr) == getattr(model, attr)
     pts = (np.array([30.0, 300.0]), np.array([10.0, 80.0]), np.array([-1.5, 0.7]))
     np.testing.assert_array_equal(m2(*pts), model(*pts))
@@ -242,6 +242,45 @@ def test_cache_is_reused_and_keyed_by_hash(inst, tmp_path, monkeypatch):
     # other settings -> another file (and a simulation)
     with pytest.raises(AssertionError, match="cache"):
         get_or_build(inst, st.replace(seed=st.seed + 1), cache_dir=tmp_path)
+
+
+def test_cached_model_of_other_code_is_rebuilt(inst, tmp_path, monkeypatch):
+    import planner.simulation as sim
+
+    st = quick_settings()
+    m1 = get_or_build(inst, st, cache_dir=tmp_path)
+    assert m1.code_version == sim.code_version() != ""
+    assert usability.cached_model(inst, st, tmp_path) is not None
+    # the same settings, simulated by another version of the simulation: stale
+    monkeypatch.setattr(sim, "SIMULATION_VERSION", sim.SIMULATION_VERSION + 1)
+    assert usability.cached_model(inst, st, tmp_path) is None
+    calls = []
+    real = sim.run_simulation
+
+    def counted(*a, **k):
+        calls.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(sim, "run_simulation", counted)
+    m2 = get_or_build(inst, st, cache_dir=tmp_path)
+    assert calls == [1] and m2.code_version.endswith(f"simulation {sim.SIMULATION_VERSION}")
+    # the rebuilt model replaced the stale file: the next call reads it
+    assert usability.cached_model(inst, st, tmp_path).code_version == m2.code_version
+    get_or_build(inst, st, cache_dir=tmp_path)
+    assert calls == [1]
+
+
+def test_model_file_without_a_code_version_is_stale(model, inst, tmp_path):
+    # a file written before the code version was recorded loads (as not known) but is
+    # never taken as current by the cache
+    path = usability.model_path(inst, quick_settings(), tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    model.save(path)
+    with np.load(path) as z:
+        d = {k: z[k] for k in z.files if k != "code_version"}
+    np.savez_compressed(path, **d)
+    assert UsabilityModel.load(path).code_version == ""
+    assert usability.cached_model(inst, quick_settings(), tmp_path) is None
 
 
 def test_default_cache_dir_honours_env(inst, tmp_path, monkeypatch):
