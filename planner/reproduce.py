@@ -155,6 +155,7 @@ def run_reproduction(
     instrument: str = "planck-hfi-857",
     workers: int | None = None,
     progress=None,
+    cache: bool = True,
 ) -> Reproduction:
     """Recompute every published table pointcal can compute and compare.
 
@@ -174,6 +175,9 @@ def run_reproduction(
     workers : int, optional
         Threads of the simulation (None: :func:`default_workers`).
     progress : None, callable(done, total) or rich.progress.Progress
+    cache : bool
+        Take the two-ring simulation from the cache when the same settings were simulated
+        before by this code (default True; :func:`planner.reproduce_sim.simulate_summary`).
 
     Returns
     -------
@@ -231,6 +235,7 @@ def run_reproduction(
             st,
             workers=int(workers),
             progress=lambda d, t: step("two-ring simulation", n_build + 1 + d, total),
+            cache=cache,
         )
         tables += area_tables(published, result, cat, synthetic=synthetic)
         tables.append(qualitative_table(published, result))
@@ -252,6 +257,8 @@ def run_reproduction(
         "simulation_settings": st.to_dict() | {"step_arcmin": result.step_arcmin},
         "simulation_settings_hash": settings_hash,
         "simulation_workers": int(workers),
+        "simulation_code_version": result.code_version,
+        "simulation_from_cache": bool(result.from_cache),
         "elapsed_s": round(time.perf_counter() - t0, 2),
     }
     return Reproduction(tables, provenance, synthetic, simulation=result)

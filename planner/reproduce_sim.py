@@ -1,16 +1,22 @@
 """The two-ring simulation behind the reproduction's area tables and qualitative checks.
 
 :func:`simulate_summary` runs :func:`planner.simulation.run_simulation` and keeps what the
-reproduction compares, as a :class:`SimulationSummary` on the ``[snr, rho]`` grid.
+reproduction compares, as a :class:`SimulationSummary` on the ``[snr, rho]`` grid, cached
+like the usability model: keyed by the settings' hash, and rebuilt when other code
+simulated it (:func:`planner.simulation.code_version`).
 """
 
 from __future__ import annotations
 
+import io
+import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from catalog.atomic import atomic_path
 from planner.reproduce_compare import area_percent_sigma
 
 #: Roll angles of the reproduction's simulation (deg): wide enough to see where the
@@ -59,6 +65,9 @@ class SimulationSummary:
     instrument_name: str = ""
     instrument_hash: str = ""
     step_arcmin: float | None = None
+    settings_hash: str = ""
+    code_version: str = ""  #: :func:`planner.simulation.code_version` of the simulation
+    from_cache: bool = False  #: read from the cache (:func:`simulate_summary`), not simulated
 
     @classmethod
     def from_result(cls, result) -> SimulationSummary:
@@ -78,11 +87,88 @@ class SimulationSummary:
             instrument_name=str(result.instrument_name),
             instrument_hash=str(result.instrument_hash),
             step_arcmin=float(result.step_arcmin),
+            settings_hash=str(result.settings_hash),
+            code_version=str(result.code_version),
         )
+
+    _ARRAYS = (
+        "snr",
+        "rho_deg",
+        "area_percent",
+        "area_sigma",
+        "roll_rms_arcmin",
+        "cross_rms_arcsec",
+    )
+    _META = (
+        "settings",
+        "instrument_name",
+        "instrument_hash",
+        "step_arcmin",
+        "settings_hash",
+        "code_version",
+    )
+
+    def save(self, path) -> Path:
+        """Write the summary to ``path`` (.npz, atomically)."""
+        path = Path(path)
+        meta = {k: getattr(self, k) for k in self._META}
+        buf = io.BytesIO()
+        np.savez_compressed(
+            buf,
+            meta_json=np.array(json.dumps(meta, sort_keys=True)),
+            **{k: np.asarray(getattr(self, k), float) for k in self._ARRAYS},
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_path(path) as tmp:
+            tmp.write_bytes(buf.getvalue())
+        return path
+
+    @classmethod
+    def load(cls, path) -> SimulationSummary:
+        """Read a summary written by :meth:`save` (``from_cache`` set)."""
+        with np.load(Path(path), allow_pickle=False) as z:
+            arrays = {k: np.asarray(z[k], float) for k in cls._ARRAYS}
+            meta = json.loads(str(z["meta_json"]))
+        return cls(**arrays, **{k: meta[k] for k in cls._META}, from_cache=True)
+
+
+def summary_path(instrument, settings, cache_dir=None) -> Path:
+    """Cache file of the reproduction's simulation summary for ``instrument``/``settings``.
+
+    ``<cache_dir>/<settings hash>.npz``, by default in ``catalog.paths.cache_dir()/reproduce``.
+    """
+    from catalog.paths import cache_dir as default_cache
+
+    root = Path(cache_dir) if cache_dir is not None else default_cache() / "reproduce"
+    return root / f"{settings.hash(instrument)}.npz"
+
+
+def _cached_summary(path: Path, instrument, settings) -> SimulationSummary | None:
+    """The summary in ``path`` if it is current (these settings, instrument and code)."""
+    from planner.simulation import code_version
+
+    if not path.is_file():
+        return None
+    try:
+        summary = SimulationSummary.load(path)
+    except Exception:  # noqa: BLE001 - any unreadable cache file is simulated again
+        return None
+    current = (
+        summary.settings_hash == settings.hash(instrument)
+        and summary.instrument_hash == instrument.hash()
+        and summary.code_version == code_version()
+    )
+    return summary if current else None
 
 
 def simulate_summary(
-    instrument: str, settings, *, workers: int | None = None, progress=None
+    instrument: str,
+    settings,
+    *,
+    workers: int | None = None,
+    progress=None,
+    cache: bool = True,
+    cache_dir=None,
 ) -> SimulationSummary:
     """Run the two-ring simulation of ``settings`` and summarise it for the reproduction.
 
@@ -92,11 +178,27 @@ def simulate_summary(
         Instrument preset or TOML file.
     settings : planner.simulation.SimulationSettings
     workers : int, optional
-        Threads of :func:`planner.simulation.run_simulation` (its default when None).
+        Threads of :func:`planner.simulation.run_simulation` (its default when None; the
+        results do not depend on it).
     progress : callable(done, total), optional
+    cache : bool
+        Take the summary from the cache when a current one is there (same settings and
+        instrument, simulated by this code), and store a new one (default True).  False:
+        always simulate, and leave the cache alone.
+    cache_dir : path-like, optional
+        Cache folder (default ``catalog.paths.cache_dir()/reproduce``).
     """
     from planner.instrument import Instrument
     from planner.simulation import run_simulation
 
-    res = run_simulation(Instrument.load(instrument), settings, progress=progress, workers=workers)
-    return SimulationSummary.from_result(res)
+    inst = Instrument.load(instrument)
+    path = summary_path(inst, settings, cache_dir)
+    if cache:
+        hit = _cached_summary(path, inst, settings)
+        if hit is not None:
+            return hit
+    res = run_simulation(inst, settings, progress=progress, workers=workers)
+    summary = SimulationSummary.from_result(res)
+    if cache:
+        summary.save(path)
+    return summary

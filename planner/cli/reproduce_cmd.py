@@ -31,6 +31,12 @@ def reproduce(
         help="Threads of the simulation (default: the usable cores, at most 2).",
     ),
     json_out: bool = typer.Option(False, "--json", help="Print reproduction.json on stdout."),
+    no_cache: bool = typer.Option(
+        False,
+        "--no-cache",
+        help="Simulate even when this code simulated the same settings before (the result "
+        "is cached otherwise, and taken from the cache on the next run).",
+    ),
     n_rows: int | None = typer.Option(
         None, "--n-rows", hidden=True, help="Rows of the synthetic sky (tests, demos)."
     ),
@@ -55,6 +61,7 @@ def reproduce(
             n_rows=n_rows,
             workers=workers,
             progress=bar,
+            cache=not no_cache,
         )
     paths = write_reproduction(rep, out)
     if json_out:

@@ -283,11 +283,59 @@ def test_simulation_on_two_threads_matches_one():
     st = reproduction_settings(realisations=2, rho_deg=(-1.0, 0.0, 1.0, 2.0)).replace(
         snr=(100.0,), n_positions=4, phase_bin_deg=10.0
     )
-    one = simulate_summary("planck-hfi-857", st, workers=1)
-    two = simulate_summary("planck-hfi-857", st, workers=2)
+    one = simulate_summary("planck-hfi-857", st, workers=1, cache=False)
+    two = simulate_summary("planck-hfi-857", st, workers=2, cache=False)
+    assert not one.from_cache and not two.from_cache
     np.testing.assert_array_equal(two.rho_deg, one.rho_deg)
     for name in ("area_percent", "area_sigma", "roll_rms_arcmin", "cross_rms_arcsec"):
         np.testing.assert_allclose(getattr(two, name), getattr(one, name), rtol=1e-5, atol=1e-6)
+
+
+def test_simulation_summary_is_cached_and_simulated_again_for_other_code(tmp_path, monkeypatch):
+    import planner.simulation as sim
+    from planner.instrument import Instrument
+    from planner.reproduce_sim import summary_path
+
+    st = reproduction_settings(realisations=2, rho_deg=(0.0, 2.0)).replace(
+        snr=(50.0, 400.0), n_positions=4, phase_bin_deg=10.0
+    )
+    runs = []
+    real = sim.run_simulation
+
+    def counted(*a, **k):
+        runs.append(1)
+        return real(*a, **k)
+
+    monkeypatch.setattr(sim, "run_simulation", counted)
+    first = simulate_summary("planck-hfi-857", st, workers=1, cache_dir=tmp_path)
+    path = summary_path(Instrument.load("planck-hfi-857"), st, tmp_path)
+    assert runs == [1] and path.is_file() and not first.from_cache
+    again = simulate_summary("planck-hfi-857", st, workers=1, cache_dir=tmp_path)
+    assert runs == [1] and again.from_cache
+    for name in ("snr", "rho_deg", "area_percent", "area_sigma", "roll_rms_arcmin",
+                 "cross_rms_arcsec"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(again, name), getattr(first, name))
+    for name in ("instrument_name", "instrument_hash", "step_arcmin", "settings_hash",
+                 "code_version"):  # fmt: skip
+        assert getattr(again, name) == getattr(first, name)
+    assert again.settings["seed"] == st.seed
+    # other settings: another file, simulated
+    simulate_summary("planck-hfi-857", st.replace(seed=st.seed + 1), cache_dir=tmp_path)
+    assert runs == [1, 1]
+    # --no-cache: simulated, and the cached file left as it was
+    stamp = path.stat().st_mtime_ns
+    fresh = simulate_summary("planck-hfi-857", st, cache=False, cache_dir=tmp_path)
+    assert runs == [1, 1, 1] and not fresh.from_cache and path.stat().st_mtime_ns == stamp
+    # the same settings, simulated by another version of the simulation: stale
+    monkeypatch.setattr(sim, "SIMULATION_VERSION", sim.SIMULATION_VERSION + 1)
+    newer = simulate_summary("planck-hfi-857", st, cache_dir=tmp_path)
+    assert runs == [1, 1, 1, 1] and not newer.from_cache
+    assert newer.code_version == sim.code_version() != first.code_version
+    # an unreadable cache file is simulated again (and replaced)
+    path.write_bytes(b"not an npz")
+    simulate_summary("planck-hfi-857", st, cache_dir=tmp_path)
+    assert runs == [1, 1, 1, 1, 1]
+    assert simulate_summary("planck-hfi-857", st, cache_dir=tmp_path).from_cache
 
 
 # --------------------------------------------------------------------------- end to end
@@ -392,6 +440,17 @@ def test_cli_reproduce(tmp_path, capsys):
     assert doc["synthetic"] is True
     assert sum(doc["verdict_counts"].values()) == sum(len(t["rows"]) for t in doc["tables"])
     assert {p.name for p in out.iterdir()} == set(rp.FILES)
+    assert doc["provenance"]["simulation_from_cache"] is False
+    # the second run takes the simulation from the cache, and says so; --no-cache does not
+    args = ["reproduce", "--out", str(tmp_path / "rep2"), "--realisations", "2"]
+    args += ["--n-rows", "20000", "--workers", "1", "--json"]
+    assert main(args) == 0
+    second = json.loads(capsys.readouterr().out)
+    assert second["provenance"]["simulation_from_cache"] is True
+    first_tables = [(t["id"], t["rows"]) for t in doc["tables"]]
+    assert [(t["id"], t["rows"]) for t in second["tables"]] == first_tables
+    assert main([*args, "--no-cache"]) == 0
+    assert json.loads(capsys.readouterr().out)["provenance"]["simulation_from_cache"] is False
 
 
 @pytest.mark.parametrize(
