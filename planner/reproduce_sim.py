@@ -192,13 +192,16 @@ def simulate_summary(
     from planner.simulation import run_simulation
 
     inst = Instrument.load(instrument)
-    path = summary_path(inst, settings, cache_dir)
-    if cache:
+    path = summary_path(inst, settings, cache_dir) if cache else None
+    if path is not None:
         hit = _cached_summary(path, inst, settings)
         if hit is not None:
             return hit
     res = run_simulation(inst, settings, progress=progress, workers=workers)
     summary = SimulationSummary.from_result(res)
-    if cache:
-        summary.save(path)
+    if path is not None:
+        try:
+            summary.save(path)
+        except OSError:
+            pass  # a cache that cannot be written costs the next run a simulation, no more
     return summary

@@ -337,6 +337,15 @@ def test_simulation_summary_is_cached_and_simulated_again_for_other_code(tmp_pat
     assert runs == [1, 1, 1, 1, 1]
     assert simulate_summary("planck-hfi-857", st, cache_dir=tmp_path).from_cache
 
+    # a cache folder that cannot be written: the result is still returned
+    def refuse(self, path):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(SimulationSummary, "save", refuse)
+    other = st.replace(seed=st.seed + 2)
+    assert not simulate_summary("planck-hfi-857", other, cache_dir=tmp_path).from_cache
+    assert runs == [1, 1, 1, 1, 1, 1]
+
 
 # --------------------------------------------------------------------------- end to end
 def _published_numbers() -> list[float]:
