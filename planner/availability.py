@@ -523,6 +523,8 @@ def plan_weekly(
         },
         "strategy": strategy.to_dict(),
         "usability_settings_hash": model_settings_hash,
+        # (a model of unknown code, e.g. a file written before it was recorded: None)
+        "usability_code_version": getattr(model, "code_version", None) or None,
         "usability_instrument": getattr(model, "instrument_name", None),
         "settings": {
             "rho_deg": rho_deg,

@@ -12,6 +12,7 @@ from catalog.errors import InputError
 from planner import availability as av
 from planner.instrument import Instrument
 from planner.scanning import Ecliptic, Sinusoidal
+from planner.simulation import code_version as sim_code_version
 
 YEAR = 365.25
 
@@ -304,6 +305,7 @@ def test_real_usability_model_end_to_end(inst, quick_model):
     assert 0 < res.summary["total"] < len(x)
     assert res.summary["requirement_arcmin"] == quick_model.requirement_arcmin
     assert res.provenance["usability_settings_hash"] == quick_model.settings_hash
+    assert res.provenance["usability_code_version"] == sim_code_version()
     # a tighter requirement cannot give more usable calibrators
     tight = av.plan_weekly(
         cat, Sinusoidal(10, 4, 0), inst, quick_model, rho_deg=1.0, requirement_arcmin=3.0
