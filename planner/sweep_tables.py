@@ -239,6 +239,8 @@ def inputs_fingerprint(
         "catalog": _catalog_fingerprint(catalog),
         "instrument": safe_call(instrument, "hash") or str(getattr(instrument, "name", "")),
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),
+        # the same settings simulated by other code is another model
+        "usability_code_version": str(getattr(model, "code_version", "")),
         "rho_deg": [float(r) for r in rho_deg_list],
         "requirement_arcmin": [float(r) for r in requirement_list],
         "mission_days": float(mission_days),

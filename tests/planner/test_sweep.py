@@ -263,6 +263,29 @@ def test_resume_refuses_other_inputs(tmp_path):
         )
 
 
+def test_resume_refuses_a_model_of_other_code(tmp_path):
+    # the same settings hash, simulated by another version of the code: other inputs
+    run(tmp_path, strategies=grid()[:2], report=False)
+
+    class RebuiltModel(FakeModel):
+        code_version = "pointcal 9.9, simulation 99"
+
+    with pytest.raises(InputError, match="--resume.*other inputs.*usability_code_version"):
+        sweep.run_sweep(
+            tiny_catalog(),
+            grid(),
+            FakeInstrument(),
+            RebuiltModel(),
+            rho_deg_list=RHOS,
+            requirement_list=REQS,
+            out_dir=tmp_path / "out",
+            resume=True,
+            scheduler="synchronous",
+            crossings_fn=fake_crossings,
+            weekly_fn=fake_weekly,
+        )
+
+
 def test_without_resume_old_parts_are_replaced(tmp_path, monkeypatch):
     calls = tmp_path / "calls"
     calls.mkdir()
