@@ -6,6 +6,7 @@ This module finds the model to plan with: :func:`load_model` (a file, or the cac
 simulation; extended to cover the rolls and requirements asked for),
 :func:`get_or_build` (the cache keyed by the simulation settings' hash; a model
 simulated by other code is rebuilt, :func:`cached_model`),
+:func:`store_model` (a model ``pointcal simulate`` made, for the planner to reuse),
 :func:`covering_settings`, :func:`model_path`, :func:`check_compatible` and
 :func:`quick_settings` (a small grid for tests and ``pointcal run --quick``).
 """
@@ -31,6 +32,7 @@ __all__ = [
     "load_model",
     "model_path",
     "quick_settings",
+    "store_model",
 ]
 
 
@@ -255,9 +257,34 @@ def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) ->
     model = cached_model(instrument, st, cache_dir)
     if model is not None:
         return model
-    path = model_path(instrument, st, cache_dir)
     result = run_simulation(instrument, st, progress=progress)
     model = UsabilityModel.from_result(result)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    model.save(path)
+    store_model(model, instrument, st, cache_dir)
     return model
+
+
+def store_model(model: UsabilityModel, instrument, settings=None, cache_dir=None) -> Path:
+    """Put ``model`` in the cache, where :func:`get_or_build` looks for ``settings``.
+
+    ``pointcal simulate`` uses it, so that the planner reuses the model it simulated
+    instead of simulating the same settings again.
+
+    Raises
+    ------
+    InputError
+        ``model`` was simulated with other settings or for another instrument (its
+        hashes differ): it would be found under the wrong key.
+    """
+    from planner.simulation import SimulationSettings  # noqa: PLC0415
+
+    st = settings or SimulationSettings()
+    h = st.hash(instrument)
+    if model.settings_hash != h or model.instrument_hash != instrument.hash():
+        raise InputError(
+            f"usability model (settings hash {model.settings_hash}, instrument "
+            f"{model.instrument_name}) was not simulated with these settings (hash {h}) for "
+            f"instrument {instrument.name}; it cannot be cached under them"
+        )
+    path = model_path(instrument, st, cache_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return model.save(path)

@@ -73,10 +73,11 @@ def simulate(
     stdout, or the headline JSON with --json.
     """
     from catalog.atomic import ensure_writable_dir, output_set
+    from catalog.errors import InputError
     from catalog.resources import check_simulation
     from planner.instrument import Instrument
     from planner.simulation import SimulationSettings, run_simulation, write_outputs
-    from planner.usability import UsabilityModel
+    from planner.usability import UsabilityModel, store_model
 
     _common.check_seed(seed)
     snrs = None
@@ -132,12 +133,23 @@ def simulate(
             )
         model = UsabilityModel.from_result(result)
         paths = write_outputs(result, model, Path(out))
+    try:
+        # the planner (plan weekly, run, sweep) then reuses it instead of simulating again
+        cached = store_model(model, inst, settings)
+    except (OSError, InputError) as exc:  # costs a later command a simulation, no more
+        cached = None
+        _common.err_console.print(
+            f"note: the model was not cached for the planner ({exc})", highlight=False
+        )
     if as_json:
         _common.print_json(result.headline())
     else:
         _common.out_console.print(headline_table(result))
     _common.err_console.print(
         f"wrote {len(paths)} files to {out} (settings hash {result.settings_hash})"
+        + (f"; cached for the planner in {cached}" if cached is not None else ""),
+        highlight=False,
+        soft_wrap=True,
     )
 
 

@@ -11,6 +11,7 @@ import pytest
 from catalog.errors import InputError
 from planner.instrument import Instrument
 from planner.simulation import SimulationSettings, run_simulation
+from planner.usability import UsabilityModel
 
 ARCMIN = np.pi / (180 * 60)
 
@@ -247,6 +248,47 @@ def test_cli_writes_outputs_and_json(tmp_path, capsys):
     assert len(area) == 3 and area["area_percent"].between(0, 100).all()
     settings = json.loads((out / "settings.json").read_text())
     assert settings["realisations"] == 5 and settings["criterion"] == "paper"
+
+
+def test_cli_simulate_caches_the_model_for_the_planner(tmp_path, capsys, monkeypatch):
+    from planner import usability
+
+    monkeypatch.setenv("POINTCAL_CACHE_DIR", str(tmp_path / "cache"))
+    out = tmp_path / "sim"
+    argv = ["simulate", "--out", str(out), "--snr", "100", "--rho", "0,1",
+            "--realisations", "3", "--positions", "4", "--max-repointings", "6"]  # fmt: skip
+    rc, _, err = _run(argv, capsys)
+    assert rc == 0
+    st = SimulationSettings(
+        snr=(100.0,), rho_deg=(0.0, 1.0), realisations=3, n_positions=4, max_repointings=6
+    )
+    inst = Instrument.load("planck-hfi-857")
+    cached = usability.cached_model(inst, st)
+    assert cached is not None and "cached for the planner in" in err
+    written = UsabilityModel.load(out / "usability.npz")
+    np.testing.assert_array_equal(cached.grid, written.grid)
+    assert cached.settings_hash == written.settings_hash == st.hash(inst)
+
+    # the planner finds it: no second simulation
+    def boom(*a, **k):
+        raise AssertionError("simulated again")
+
+    monkeypatch.setattr("planner.simulation.run_simulation", boom)
+    assert usability.get_or_build(inst, st).settings_hash == st.hash(inst)
+
+
+def test_store_model_refuses_a_model_of_other_settings(tmp_path):
+    from planner import usability
+
+    inst = Instrument.load("planck-hfi-857")
+    st = SimulationSettings(snr=(100.0,), rho_deg=(0.0,), realisations=2, n_positions=2)
+    model = UsabilityModel.from_result(run_simulation(inst, st.replace(max_repointings=4)))
+    with pytest.raises(InputError, match="not simulated with these settings"):
+        usability.store_model(model, inst, st, tmp_path)
+    assert not list(tmp_path.iterdir())
+    path = usability.store_model(model, inst, st.replace(max_repointings=4), tmp_path)
+    assert usability.cached_model(inst, st.replace(max_repointings=4), tmp_path) is not None
+    assert path.parent == tmp_path
 
 
 @pytest.mark.parametrize(
