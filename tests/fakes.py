@@ -1,4 +1,5 @@
-"""Test doubles shared by the CLI tests: a usability model that needs no simulation."""
+"""Test doubles shared by the tests: a usability model that needs no simulation, a call
+counter."""
 
 from __future__ import annotations
 
@@ -61,3 +62,16 @@ def random_calibrators(n: int, seed: int):
             "s857_jy": rng.uniform(1, 30, n),
         }
     )
+
+
+def count_calls(monkeypatch, owner, name: str) -> list:
+    """Wrap ``owner.name`` so that every call (still made) appends to the returned list."""
+    real = getattr(owner, name)
+    calls: list = []
+
+    def counted(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(owner, name, counted)
+    return calls

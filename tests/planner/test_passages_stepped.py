@@ -18,6 +18,7 @@ from planner import passages
 from planner import passages_sinusoidal as ps
 from planner.instrument import Instrument
 from planner.scanning import PythonStrategy, Sinusoidal
+from tests.fakes import count_calls
 
 from .test_crossings_reference import Wobble, _assert_same, _reference, _sky
 
@@ -230,14 +231,7 @@ def test_sinusoidal_tables_match_the_ring_scan(inst, monkeypatch, strat):
 
 def test_only_the_sinusoidal_strategy_takes_the_stepped_search(inst, monkeypatch):
     cat = _sky(200, seed=24)
-    calls = []
-    real = ps.stepped_passages
-
-    def spy(*a, **kw):
-        calls.append(1)
-        return real(*a, **kw)
-
-    monkeypatch.setattr(ps, "stepped_passages", spy)
+    calls = count_calls(monkeypatch, ps, "stepped_passages")
     cx.compute_crossings(cat, Sinusoidal(5.0, 2.0, 0.0), inst, mission_days=30.0)
     assert calls
     calls.clear()

@@ -28,6 +28,7 @@ from planner.reproduce_sim import (
     reproduction_settings,
     simulate_summary,
 )
+from tests.fakes import count_calls
 
 PUB = load_published()
 
@@ -299,14 +300,7 @@ def test_simulation_summary_is_cached_and_simulated_again_for_other_code(tmp_pat
     st = reproduction_settings(realisations=2, rho_deg=(0.0, 2.0)).replace(
         snr=(50.0, 400.0), n_positions=4, phase_bin_deg=10.0
     )
-    runs = []
-    real = sim.run_simulation
-
-    def counted(*a, **k):
-        runs.append(1)
-        return real(*a, **k)
-
-    monkeypatch.setattr(sim, "run_simulation", counted)
+    runs = count_calls(monkeypatch, sim, "run_simulation")
     first = simulate_summary("planck-hfi-857", st, workers=1, cache_dir=tmp_path)
     path = summary_path(Instrument.load("planck-hfi-857"), st, tmp_path)
     assert runs == [1] and path.is_file() and not first.from_cache

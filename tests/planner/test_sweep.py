@@ -103,7 +103,7 @@ def run(tmp_path, **kw):
         tiny_catalog(),
         kw.pop("strategies", grid()),
         FakeInstrument(),
-        FakeModel(),
+        kw.pop("model", FakeModel()),
         rho_deg_list=RHOS,
         requirement_list=REQS,
         out_dir=tmp_path / "out",
@@ -271,19 +271,7 @@ def test_resume_refuses_a_model_of_other_code(tmp_path):
         code_version = "pointcal 9.9, simulation 99"
 
     with pytest.raises(InputError, match="--resume.*other inputs.*usability_code_version"):
-        sweep.run_sweep(
-            tiny_catalog(),
-            grid(),
-            FakeInstrument(),
-            RebuiltModel(),
-            rho_deg_list=RHOS,
-            requirement_list=REQS,
-            out_dir=tmp_path / "out",
-            resume=True,
-            scheduler="synchronous",
-            crossings_fn=fake_crossings,
-            weekly_fn=fake_weekly,
-        )
+        run(tmp_path, model=RebuiltModel(), resume=True, report=False)
 
 
 def test_without_resume_old_parts_are_replaced(tmp_path, monkeypatch):

@@ -10,6 +10,7 @@ from planner import usability
 from planner.instrument import Instrument
 from planner.simulation import SimulationSettings, run_simulation
 from planner.usability import UsabilityModel, check_compatible, get_or_build, quick_settings
+from tests.fakes import count_calls
 
 
 @pytest.fixture(scope="module")
@@ -254,14 +255,7 @@ def test_cached_model_of_other_code_is_rebuilt(inst, tmp_path, monkeypatch):
     # the same settings, simulated by another version of the simulation: stale
     monkeypatch.setattr(sim, "SIMULATION_VERSION", sim.SIMULATION_VERSION + 1)
     assert usability.cached_model(inst, st, tmp_path) is None
-    calls = []
-    real = sim.run_simulation
-
-    def counted(*a, **k):
-        calls.append(1)
-        return real(*a, **k)
-
-    monkeypatch.setattr(sim, "run_simulation", counted)
+    calls = count_calls(monkeypatch, sim, "run_simulation")
     m2 = get_or_build(inst, st, cache_dir=tmp_path)
     assert calls == [1] and m2.code_version.endswith(f"simulation {sim.SIMULATION_VERSION}")
     # the rebuilt model replaced the stale file: the next call reads it
