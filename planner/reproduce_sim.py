@@ -145,7 +145,7 @@ def summary_path(instrument, settings, cache_dir=None) -> Path:
 
 def _cached_summary(path: Path, instrument, settings) -> SimulationSummary | None:
     """The summary in ``path`` if it is current (these settings, instrument and code)."""
-    from planner.simulation import code_version
+    from planner.simulation import is_current
 
     if not path.is_file():
         return None
@@ -153,12 +153,7 @@ def _cached_summary(path: Path, instrument, settings) -> SimulationSummary | Non
         summary = SimulationSummary.load(path)
     except Exception:  # noqa: BLE001 - any unreadable cache file is simulated again
         return None
-    current = (
-        summary.settings_hash == settings.hash(instrument)
-        and summary.instrument_hash == instrument.hash()
-        and summary.code_version == code_version()
-    )
-    return summary if current else None
+    return summary if is_current(summary, instrument, settings) else None
 
 
 def simulate_summary(

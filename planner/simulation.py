@@ -113,6 +113,17 @@ def code_version() -> str:
     return f"pointcal {pointcal_version()}, simulation {SIMULATION_VERSION}"
 
 
+def is_current(made, instrument, settings) -> bool:
+    """Whether ``made`` (a usability model, a reproduction summary: anything with
+    ``settings_hash``, ``instrument_hash`` and ``code_version``) was simulated with
+    ``settings`` for ``instrument`` by this code: what a cache may hand out."""
+    return (
+        made.settings_hash == settings.hash(instrument)
+        and made.instrument_hash == instrument.hash()
+        and made.code_version == code_version()
+    )
+
+
 @dataclass
 class SimulationResult:
     """Outputs of :func:`run_simulation` (axes first, then per-cell arrays).
@@ -685,6 +696,7 @@ __all__ = [
     "SimulationSettings",
     "code_version",
     "default_snr_grid",
+    "is_current",
     "result_tables",
     "run_simulation",
     "write_outputs",

@@ -220,7 +220,7 @@ def cached_model(instrument, settings=None, cache_dir=None) -> UsabilityModel | 
     >>> from planner.instrument import Instrument
     >>> cached_model(Instrument.load("planck-hfi-857"), quick_settings(), "/nonexistent")
     """
-    from planner.simulation import SimulationSettings, code_version  # noqa: PLC0415
+    from planner.simulation import SimulationSettings, is_current  # noqa: PLC0415
 
     st = settings or SimulationSettings()
     path = model_path(instrument, st, cache_dir)
@@ -230,12 +230,7 @@ def cached_model(instrument, settings=None, cache_dir=None) -> UsabilityModel | 
         model = UsabilityModel.load(path)
     except InputError:
         return None  # unreadable: rebuilt by get_or_build
-    current = (
-        model.settings_hash == st.hash(instrument)
-        and model.instrument_hash == instrument.hash()
-        and model.code_version == code_version()
-    )
-    return model if current else None
+    return model if is_current(model, instrument, st) else None
 
 
 def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) -> UsabilityModel:
