@@ -220,6 +220,7 @@ def run_main(
         },
         "usability": {
             "settings_hash": str(getattr(model, "settings_hash", "")),
+            "code_version": str(getattr(model, "code_version", "")),
             "instrument": inst.name,
             "quick": bool(quick),
         },

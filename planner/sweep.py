@@ -439,6 +439,7 @@ def run_sweep(
             "hash": safe_call(instrument, "hash"),
         },
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),
+        "usability_code_version": str(getattr(model, "code_version", "")),
         "by_rho_requirement": aggregate(table),
         "provenance": prov,
         "n_computed": len(missing),
@@ -560,6 +561,7 @@ def load_inputs(
         "instrument": {"name": inst.name, "hash": inst.hash()},
         "channel": channel_label(inst),
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),
+        "usability_code_version": str(getattr(model, "code_version", "")),
         "usability": str(usability) if usability is not None else "cache (default settings)",
     }
     return cat, inst, model, prov

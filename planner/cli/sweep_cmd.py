@@ -138,6 +138,7 @@ def add_sweep(plan_app: typer.Typer) -> None:
                         inst, progress=bar, rho_deg=rhos, requirement_arcmin=reqs
                     )
                     prov["usability_settings_hash"] = str(getattr(model, "settings_hash", ""))
+                    prov["usability_code_version"] = str(getattr(model, "code_version", ""))
                 res = run_sweep(
                     cat,
                     strategies,

@@ -15,6 +15,7 @@ import pytest
 
 from catalog.errors import InputError
 from planner import run
+from planner.simulation import code_version as sim_code_version
 
 #: PSC rows of the synthetic sky built by the module's first run (~1,000 calibrators).
 N_ROWS = 20_000
@@ -81,6 +82,9 @@ def test_second_run_reuses_catalogue_and_model(first_run, monkeypatch):
     assert again["catalog"]["reused"] is True and "reusing" in again["catalog"]["reason"]
     assert cat.stat().st_mtime_ns == mtime
     assert again["usability"]["settings_hash"] == info["usability"]["settings_hash"]
+    # the model the run planned with was simulated by this code
+    assert again["usability"]["code_version"] == info["usability"]["code_version"]
+    assert info["usability"]["code_version"] == sim_code_version()
     assert again["total"] == pytest.approx(info["total"], rel=1e-12)
 
 

@@ -272,6 +272,10 @@ def test_resume_refuses_a_model_of_other_code(tmp_path):
 
     with pytest.raises(InputError, match="--resume.*other inputs.*usability_code_version"):
         run(tmp_path, model=RebuiltModel(), resume=True, report=False)
+    # and sweep.json says which code simulated the model swept with
+    run(tmp_path / "b", model=RebuiltModel(), report=False)
+    doc = json.loads((tmp_path / "b" / "out" / "sweep.json").read_text())
+    assert doc["usability_code_version"] == RebuiltModel.code_version
 
 
 def test_without_resume_old_parts_are_replaced(tmp_path, monkeypatch):
