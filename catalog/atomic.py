@@ -336,6 +336,7 @@ class OutputSet:
         members = self._members()
         stale = sorted(set(self._previous_members()) - set(members))
         pairs = [(str(tmp), str(t)) for t, tmp in self._pending.items()]
+        self._refuse_unreplaceable()
         journal = self.out / _JOURNAL
         try:
             self.out.mkdir(parents=True, exist_ok=True)
@@ -347,8 +348,19 @@ class OutputSet:
                 f"output folder {self.out}: cannot write ({exc.strerror}); the previous "
                 "output set is untouched"
             ) from None
-        for tmp, target in pairs:
-            os.replace(tmp, target)
+        for i, (tmp, target) in enumerate(pairs):
+            try:
+                os.replace(tmp, target)
+            except OSError as exc:
+                # Past the journal the set can only go forward: the files not yet renamed
+                # stay with the journal, and the next run into this folder finishes it.
+                self._pending.clear()
+                left = ", ".join(os.path.relpath(t, self.out) for _, t in pairs[i:])
+                raise OutputError(
+                    f"{target}: cannot be replaced ({exc.strerror}); the output set in "
+                    f"{self.out} is incomplete: {left} not yet in place (kept, with the "
+                    "journal); the next pointcal run into this folder completes it"
+                ) from None
         self._pending.clear()
         # Members of the previous set that this run did not write (e.g. a report.html after
         # a run with --no-report) would describe another run: removed.
@@ -362,6 +374,21 @@ class OutputSet:
                 os.replace(mtmp, self._manifest)
         with contextlib.suppress(OSError):
             journal.unlink()
+
+    def _refuse_unreplaceable(self) -> None:
+        """Before any rename: every target must be a file (or absent) in a writable folder,
+        so that a set is refused whole rather than half replaced."""
+        for t in self._pending:
+            if t.is_dir() and not t.is_symlink():
+                raise OutputError(
+                    f"{t}: is a folder; expected a file (or nothing) there: remove or rename "
+                    "it; the previous output set is untouched"
+                )
+            if not os.access(t.parent, os.W_OK | os.X_OK):
+                raise OutputError(
+                    f"{t.parent}: not writable, so {t.name} cannot be replaced; the previous "
+                    "output set is untouched"
+                )
 
     def _abort(self) -> None:
         for tmp in self._pending.values():

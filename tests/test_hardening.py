@@ -414,6 +414,44 @@ def test_staged_files_appear_together(tmp_path):
     assert sorted(p.name for p in out.rglob("*")) == ["a.txt", "b.txt", "sub"]
 
 
+def test_a_target_that_cannot_be_replaced_refuses_the_whole_set(tmp_path):
+    out = tmp_path / "o"
+    with atomic.output_set(out):
+        atomic.atomic_write_text(out / "a.txt", "A1")
+        atomic.atomic_write_text(out / "b.txt", "B1")
+    (out / "b.txt").unlink()
+    (out / "b.txt").mkdir()  # something in the way of one member
+    with pytest.raises(OutputError, match=r"b\.txt: is a folder; expected a file"):
+        with atomic.output_set(out):
+            atomic.atomic_write_text(out / "a.txt", "A2")
+            atomic.atomic_write_text(out / "b.txt", "B2")
+    assert (out / "a.txt").read_text() == "A1"  # nothing of the second set was renamed
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt"]  # no journal, no temp
+
+
+def test_a_commit_failing_half_way_is_finished_by_the_next_run(tmp_path, monkeypatch):
+    out = tmp_path / "o"
+    real = os.replace
+    calls = []
+
+    def flaky(src, dst):
+        calls.append(dst)
+        if str(dst).endswith("b.txt") and len([c for c in calls if str(c).endswith("b.txt")]) == 1:
+            raise PermissionError(13, "Permission denied")
+        return real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", flaky)
+    with pytest.raises(OutputError, match="incomplete: b.txt not yet in place"):
+        with atomic.output_set(out):
+            atomic.atomic_write_text(out / "a.txt", "A")
+            atomic.atomic_write_text(out / "b.txt", "B")
+    assert (out / "a.txt").read_text() == "A" and not (out / "b.txt").exists()
+    with atomic.output_set(out):  # the next run finishes the interrupted commit first
+        pass
+    assert (out / "b.txt").read_text() == "B"
+    assert sorted(p.name for p in out.iterdir()) == ["a.txt", "b.txt"]
+
+
 def test_a_folder_read_back_during_the_run_is_locked_but_not_deferred(tmp_path):
     reports, cats = tmp_path / "reports", tmp_path / "cats"
     with atomic.output_set(reports), atomic.output_set(cats, defer=False):
