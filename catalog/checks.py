@@ -28,16 +28,38 @@ CLASSES = ("galactic", "extragalactic")
 _GZIP_MAGIC = b"\x1f\x8b"
 
 
+def _gunzipped_ends(p: Path, kind: str) -> tuple[bytes, int, bytes]:
+    """First and last 64 kB and the size of a gzip file's content (read in chunks)."""
+    import gzip
+
+    head, tail, size = b"", b"", 0
+    try:
+        with gzip.open(p, "rb") as fh:
+            while chunk := fh.read(1 << 20):
+                if len(head) < 65536:
+                    head += chunk[: 65536 - len(head)]
+                tail = (tail + chunk)[-65536:]
+                size += len(chunk)
+    except (OSError, EOFError) as exc:
+        raise InputError(
+            f"{p}: truncated or corrupt gzip file ({exc}); expected a complete gzip-compressed "
+            f"{kind} file"
+        ) from None
+    return head, size, tail
+
+
 def sniff_text_table(path: str | os.PathLike, sep: str = ",") -> None:
     """Refuse a delimited text file that is not what its name says.
 
     Raises
     ------
     InputError
-        The file is gzip-compressed, not UTF-8 text, delimited by another character than
+        The file is gzip-compressed without a ``.gz`` name (or named ``.gz`` without being
+        compressed), not UTF-8 text, delimited by another character than
         ``sep``, or truncated (its last line is cut short).
     """
     p = Path(path)
+    kind = "CSV" if sep == "," else "tab-separated"
     try:
         with open(p, "rb") as fh:
             head = fh.read(65536)
@@ -46,8 +68,14 @@ def sniff_text_table(path: str | os.PathLike, sep: str = ",") -> None:
             tail = fh.read()
     except OSError as exc:
         raise InputError(f"{p}: cannot be read ({exc.strerror})") from None
-    kind = "CSV" if sep == "," else "tab-separated"
-    if head.startswith(_GZIP_MAGIC):
+    if p.suffix.lower() == ".gz":
+        if not head.startswith(_GZIP_MAGIC):
+            raise InputError(
+                f"{p}: named .gz but not gzip-compressed; expected a gzip-compressed {kind} "
+                f"file (or name it {p.name.removesuffix(p.suffix)})"
+            )
+        head, size, tail = _gunzipped_ends(p, kind)
+    elif head.startswith(_GZIP_MAGIC):
         raise InputError(
             f"{p}: is gzip-compressed, not plain {kind} text; expected an uncompressed file "
             f"(gunzip it, or name it {p.name}.gz)"

@@ -121,7 +121,7 @@ def _numeric(raw: _Raw, col: str, what: str, *, allow_missing=None) -> np.ndarra
     return vals
 
 
-def _jy_factor(raw: _Raw, col: str) -> float:
+def _jy_factor(raw: _Raw, col: str, expected: str = "Jy or a flux density unit") -> float:
     unit = raw.unit(col)
     if unit in ("", "Jy", "jy"):
         return 1.0
@@ -131,7 +131,7 @@ def _jy_factor(raw: _Raw, col: str) -> float:
         return float(u.Unit(unit).to(u.Jy))
     except Exception:
         raise InputError(
-            f"{raw.label}: column {col} has unit {unit!r} (expected Jy or a flux density unit)"
+            f"{raw.label}: column {col} has unit {unit!r} (expected {expected})"
         ) from None
 
 
@@ -366,22 +366,39 @@ def _vizier_label(alias: str) -> str:
     )
 
 
+def _is_percent(unit: str) -> bool:
+    """True for a percent unit: ``%``, ``percent``, ``pct``, or a dimensionless unit of
+    scale 0.01 (astropy writes ``%`` to FITS as ``TUNIT = '10**-2'``, read back as
+    ``0.01``)."""
+    if unit == "%" or unit.lower() in ("percent", "pct"):
+        return True
+    if not unit or unit in ("Jy", "jy"):
+        return False
+    import astropy.units as u
+
+    try:
+        return abs(u.Unit(unit).to(u.dimensionless_unscaled) - 0.01) < 1e-12
+    except Exception:  # not a unit astropy parses, or not dimensionless
+        return False
+
+
 def _error_jy(raw: _Raw, col: str, fnu_jy: np.ndarray, q: np.ndarray) -> np.ndarray:
     """1-sigma error in Jy. IRAS quotes percent (VizieR e_Fnu_*, IRSA relunc_*).
 
     The unit decides when the file carries one ('%' -> percent, a flux unit -> that
-    unit). Without a unit, ``relunc_*`` and VizieR's ``e_Fnu_*`` are percent, and
-    ``e_fnu_*`` in a table already using pointcal's ``q_*`` names is in Jy (our own
-    normalised files). Upper limits (q = 1) may have no error: NaN then.
+    unit). Without a unit, ``relunc_*`` and VizieR's ``e_Fnu_*`` (beside ``q_Fnu_*``) are
+    percent, and ``e_fnu_*`` in a table using pointcal's ``q_*`` names is in Jy (our own
+    normalised files), whatever the letters' case. Upper limits (q = 1) may have no error:
+    NaN then.
     """
     vals = _numeric(raw, col, "a flux uncertainty", allow_missing=(q == 1))
     unit = raw.unit(col)
-    if unit == "%" or unit.lower() in ("percent", "pct"):
+    if _is_percent(unit):
         return vals / 100.0 * fnu_jy
     if unit:
-        return vals * _jy_factor(raw, col)
+        return vals * _jy_factor(raw, col, "%, Jy or a flux density unit")
     lower = str(col).lower()
-    own_schema = raw.find(("q_12",)) is not None and col == lower
+    own_schema = raw.find(("q_12",)) is not None
     if lower.startswith("relunc") or not own_schema:
         return vals / 100.0 * fnu_jy
     return vals

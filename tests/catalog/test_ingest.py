@@ -7,6 +7,7 @@ make_fixtures.py there), or to raise like an unreachable service would.
 
 from __future__ import annotations
 
+import gzip
 import hashlib
 import io
 import socket
@@ -15,11 +16,12 @@ import time
 import types
 from pathlib import Path
 
+import astropy.units as u
 import numpy as np
 import pandas as pd
 import pytest
 import requests
-from astropy.io import votable
+from astropy.io import fits, votable
 from astropy.table import Table
 
 from catalog import ingest
@@ -345,6 +347,38 @@ def test_every_local_format_round_trips(tmp_path, suffix):
         assert got[f"q_{b}"].dtype == np.int8
 
 
+def test_percent_errors_written_to_fits_by_astropy(tmp_path):
+    # astropy stores u.percent in FITS as TUNIT = '10**-2' (read back as 0.01)
+    ref = load_psc(PSC_VOT)
+    t = _vizier_table()
+    for b in BANDS:
+        t[f"e_Fnu_{b}"].unit = u.percent
+    p = tmp_path / "psc.fits"
+    t.write(p)
+    h = fits.getheader(p, 1)
+    col = next(i for i in range(1, h["TFIELDS"] + 1) if h[f"TTYPE{i}"] == "e_Fnu_12")
+    assert h[f"TUNIT{col}"] == "10**-2"
+    got = load_psc(p)
+    pd.testing.assert_frame_equal(got, ref, check_dtype=False, check_exact=False, rtol=1e-12)
+
+
+def test_gzipped_csv_reads_like_the_plain_one(tmp_path):
+    ref = load_psc(PSC_VOT)
+    p = tmp_path / "psc.csv"
+    _vizier_table().write(p)
+    gz = tmp_path / "psc.csv.gz"
+    gz.write_bytes(gzip.compress(p.read_bytes()))
+    pd.testing.assert_frame_equal(load_psc(gz), ref, check_dtype=False, check_exact=False)
+    fake = tmp_path / "plain.csv.gz"
+    fake.write_bytes(p.read_bytes())
+    with pytest.raises(InputError, match=r"plain\.csv\.gz: named \.gz but not gzip-compressed"):
+        load_psc(fake)
+    cut = tmp_path / "cut.csv.gz"
+    cut.write_bytes(gz.read_bytes()[:-100])
+    with pytest.raises(InputError, match=r"cut\.csv\.gz: truncated or corrupt gzip"):
+        load_psc(cut)
+
+
 def test_irsa_column_names_and_case(tmp_path):
     ref = load_psc(PSC_VOT)
     t = _vizier_table().to_pandas()
@@ -414,6 +448,10 @@ def test_normalised_table_reads_back_unchanged(tmp_path):
             t.write(p)
         got = load_psc(p)  # e_fnu_* in Jy (pointcal schema), not percent
         pd.testing.assert_frame_equal(got, ref, check_dtype=False, check_exact=False)
+    # the same names in capitals are the same schema (names match case-insensitively)
+    p = tmp_path / "upper.csv"
+    ref.rename(columns=str.upper).to_csv(p, index=False)
+    pd.testing.assert_frame_equal(load_psc(p), ref, check_dtype=False, check_exact=False)
 
 
 def test_fits_int8_quality_written_as_logical_is_reported(tmp_path):
