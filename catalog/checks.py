@@ -137,13 +137,37 @@ def refuse_repeated_names(names: pd.Series, where: str, column: str) -> None:
         )
 
 
+_MISSING_TEXT = ("", "nan", "null", "none", "--", "<na>")
+
+
+def _numbers(col: pd.Series, where: str, name: str, expected: str) -> np.ndarray:
+    """A text column as floats; a cell that is neither a number nor empty is an error."""
+    v = pd.to_numeric(col, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    text = col.astype(str).str.strip()
+    bad = np.isnan(v) & ~col.isna().to_numpy() & ~text.str.lower().isin(_MISSING_TEXT).to_numpy()
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        n = int(bad.sum())
+        more = f" ({n - 1} more row(s) like it)" if n > 1 else ""
+        raise InputError(
+            f"{where}: row {i + 1}, column {name}: {text.iloc[i]!r} is not a number; expected "
+            f"{expected}, or empty for none{more}"
+        )
+    return v
+
+
 def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
     """Check a calibrator table's values; raise naming the first bad row (1-based) and column.
 
     Checked: ``class`` is galactic or extragalactic; names are unique; ``ra_deg`` in
     [0, 360], ``dec_deg`` in [-90, 90] (likewise the ecliptic and galactic coordinates
-    when present); fluxes ``s*_jy`` are not beyond :data:`MAX_FLUX_JY` (a flux <= 0 marks a source without flux); errors
-    ``e_*`` are not negative. Missing values (NaN) are left to the callers' own rules.
+    when present); fluxes ``s*_jy`` are numbers not beyond :data:`MAX_FLUX_JY` (a flux
+    <= 0 marks a source without flux); errors ``e_*`` are numbers, not negative. Missing
+    values (empty, NaN) are left to the callers' own rules.
+
+    Two repairs are made in place, so that every later step reads one spelling: ``class``
+    values are stripped and lower-cased (``" Galactic"`` -> ``"galactic"``), and a flux
+    or error column read as text (a CSV edited by hand) is converted to numbers.
 
     Raises
     ------
@@ -155,6 +179,8 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         bad = ~cls.isin(CLASSES).to_numpy()
         if bad.any():
             raise _row_error(where, df, bad, "class", " or ".join(CLASSES))
+        if not (cls == df["class"]).all():
+            df["class"] = cls.to_numpy(dtype=object)
     if "name" in df.columns:
         refuse_repeated_names(df["name"].astype(str), where, "name")
     ranges = {
@@ -176,8 +202,11 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         c = str(col)
         is_flux = c.startswith("s") and c.endswith("_jy") and c[1:-3].isdigit()
         is_err = c.startswith("e_")
-        if not (is_flux or is_err) or not pd.api.types.is_numeric_dtype(df[col].dtype):
+        if not (is_flux or is_err):
             continue
+        if not pd.api.types.is_numeric_dtype(df[col].dtype):
+            what = "a flux density in Jy" if is_flux else "an uncertainty"
+            df[col] = _numbers(df[col], where, c, what)
         v = df[col].to_numpy(float)
         with np.errstate(invalid="ignore"):
             # a flux <= 0 or missing is a source without flux (skipped by the planner)

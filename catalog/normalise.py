@@ -275,21 +275,17 @@ def _label_sky(df: pd.DataFrame, raw: _Raw, default_sky: str, source: str) -> No
 
 def _check_psc_values(raw: _Raw, out: dict, es: dict, name_c: str, cols: dict) -> None:
     """Fluxes physical, errors not negative, names unique (1-based rows, file columns)."""
-    from catalog.checks import MAX_FLUX_JY
+    from catalog.checks import MAX_FLUX_JY, _row_error
 
     for b in BANDS:
         for v, col, what in (
-            (out[f"fnu_{b}"], cols[b]["fnu"], f"a flux density <= {MAX_FLUX_JY:g} Jy"),
+            (out[f"fnu_{b}"], cols[b]["fnu"], f"a flux density in [0, {MAX_FLUX_JY:g}] Jy"),
             (es[b], cols[b]["e"], "an uncertainty >= 0"),
         ):
             with np.errstate(invalid="ignore"):
                 bad = (v < 0) | (v > MAX_FLUX_JY) if what.startswith("a flux") else v < 0
             if np.any(bad):
-                i = int(np.flatnonzero(bad)[0])
-                raise InputError(
-                    f"{raw.label}: row {i + 1}, column {col}: {raw.df[col].iloc[i]!r}; "
-                    f"expected {what}"
-                )
+                raise _row_error(raw.label, raw.df, bad, col, what)
     refuse_repeated_names(pd.Series(out["name"]), raw.label, name_c)
 
 
@@ -346,7 +342,7 @@ def normalise_psc(raw: _Raw, *, sky: str = "local", source: str | None = None) -
         elif pd.api.types.is_numeric_dtype(s.dtype):
             out[x] = s.to_numpy()
         else:
-            out[x] = pd.to_numeric(_as_str(s), errors="coerce").to_numpy()
+            out[x] = _numeric(raw, c, f"a number ({x}), or empty", allow_missing=np.ones(n, bool))
     df = pd.DataFrame(out)
     for b in BANDS:
         df[f"q_{b}"] = df[f"q_{b}"].astype(np.int8)
@@ -437,6 +433,9 @@ def normalise_pscz(raw: _Raw, *, sky: str = "local", source: str | None = None) 
     )
     cz_c = raw.find(("cz", "v", "vhel", "hvel"))
     if cz_c is not None:
-        df["cz"] = pd.to_numeric(raw.df[cz_c], errors="coerce").to_numpy(dtype=np.float64)
+        # an empty cell is an unknown velocity; text that is not a number is an error
+        df["cz"] = _numeric(
+            raw, cz_c, "a velocity cz in km/s, or empty", allow_missing=np.ones(n, bool)
+        )
     _label_sky(df, raw, sky, source or raw.label)
     return df

@@ -16,6 +16,8 @@ import pandas as pd
 import pytest
 
 from catalog import atomic
+from catalog.counts import counts_table
+from catalog.export import write_catalog
 from catalog.errors import (
     EXIT_CODES,
     EXIT_INPUT,
@@ -161,6 +163,7 @@ def test_user_strategy_that_raises_names_the_class(tmp_path, capsys, fake_model,
         ("s857_jy", 9, 1e30, "row 10, column s857_jy: 1e+30"),
         ("class", 7, "star", "row 8, column class: 'star'"),
         ("name", 2, "s1", "'s1' appears in rows 2, 3"),
+        ("s857_jy", 6, "abc", "row 7, column s857_jy: 'abc' is not a number"),
     ],
 )
 @pytest.mark.parametrize("command", ["weekly", "sweep"])
@@ -168,7 +171,8 @@ def test_catalogue_values_checked_alike_in_weekly_and_sweep(
     tmp_path, capsys, fake_model, command, column, row, value, needle
 ):
     df = _catalog()
-    df[column] = df[column].astype(object) if isinstance(value, str) else df[column]
+    if isinstance(value, str):  # a text cell: the column is text (as read from a CSV)
+        df[column] = df[column].map(str) if column.startswith("s") else df[column].astype(object)
     df.loc[row, column] = value
     f = tmp_path / "bad.parquet"
     df.to_parquet(f)
@@ -176,6 +180,27 @@ def test_catalogue_values_checked_alike_in_weekly_and_sweep(
     rc = main(["plan", command, "--catalog", str(f), "--out", str(tmp_path / "o"), *extra])
     line = _one_error_line(capsys, rc, EXIT_INPUT)
     assert needle in line and "bad.parquet" in line
+
+
+def test_class_spelling_and_text_fluxes_are_read_as_the_clean_catalogue(tmp_path, capsys):
+    # a hand-edited CSV: "Galactic", " extragalactic", fluxes read as text (one empty)
+    df = _catalog()
+    edited = df.assign(s353_jy=df.s857_jy / 20, s545_jy=df.s857_jy / 5)
+    edited["class"] = edited["class"].map({"galactic": "Galactic", "extragalactic": " extragalactic"})
+    edited["s857_jy"] = edited["s857_jy"].map(repr).astype(object)
+    edited.loc[3, "s857_jy"] = ""
+    write_catalog(edited, tmp_path, provenance={"sky": "local"}, formats=("csv",))
+    f = tmp_path / "calibrators.csv"
+    text = f.read_text().replace("Galactic", "Galactic ", 1)
+    f.write_text(text)
+    clean = df.assign(s353_jy=df.s857_jy / 20, s545_jy=df.s857_jy / 5)
+    clean.loc[3, "s857_jy"] = np.nan  # the empty cell: no flux
+    ref = counts_table(clean)
+    rc = main(["catalog", "counts", str(f), "--json"])
+    assert rc == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["rows"] == ref["rows"]
+    assert sum(r["n_galactic"] for r in got["rows"]) > 0
 
 
 def test_negative_error_in_a_psc_table(tmp_path, capsys):

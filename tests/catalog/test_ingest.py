@@ -505,6 +505,22 @@ def test_load_pscz_local(tmp_path):
     assert got["dec_deg"].tolist() == [34.1, -5.0]
 
 
+def test_pscz_velocity_empty_is_unknown_text_is_an_error(tmp_path):
+    z = pd.DataFrame(
+        {"PSCz": ["Q1", "Q2", "Q3"], "IRAS": ["05327+3404", "", ""], "RAJ2000": [84.0, 10.0, 20.0],
+         "DEJ2000": [34.1, -5.0, 3.0], "cz": ["1200", "", "3400.5"]}
+    )  # fmt: skip
+    p = tmp_path / "pscz.csv"
+    z.to_csv(p, index=False)
+    got = load_pscz(p)["cz"].to_numpy()
+    assert got[0] == 1200.0 and np.isnan(got[1]) and got[2] == 3400.5
+    z.loc[2, "cz"] = "abc"
+    z.to_csv(p, index=False)
+    with pytest.raises(InputError) as e:
+        load_pscz(p)
+    assert "pscz.csv: row 3, column cz: 'abc' is not a number" in _one_line(e)
+
+
 # ------------------------------------------------------------------------- bad input
 
 
@@ -602,6 +618,28 @@ def test_non_numeric_flux_names_row_and_column(tmp_path):
         load_psc(_csv(tmp_path, mutate))
     msg = _one_line(e)
     assert "bad.csv: row 3, column Fnu_60: 'abc' is not a number" in msg
+
+
+def test_negative_flux_states_the_rule_and_the_plain_value(tmp_path):
+    def mutate(t):
+        t.loc[2, "Fnu_100"] = -1.0
+        return t
+
+    with pytest.raises(InputError) as e:
+        load_psc(_csv(tmp_path, mutate))
+    msg = _one_line(e)
+    assert "bad.csv: row 3, column Fnu_100: -1; expected a flux density in [0, 1e+07] Jy" in msg
+
+
+def test_non_numeric_extra_column_names_row_and_column(tmp_path):
+    def mutate(t):
+        t["NHCON"] = np.arange(len(t)).astype(object)
+        t.loc[4, "NHCON"] = "two"
+        return t
+
+    with pytest.raises(InputError) as e:
+        load_psc(_csv(tmp_path, mutate))
+    assert "bad.csv: row 5, column NHCON: 'two' is not a number" in _one_line(e)
 
 
 def test_empty_flux_cell(tmp_path):
