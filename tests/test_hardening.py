@@ -17,7 +17,6 @@ import pytest
 
 from catalog import atomic
 from catalog.counts import counts_table
-from catalog.export import write_catalog
 from catalog.errors import (
     EXIT_CODES,
     EXIT_INPUT,
@@ -28,6 +27,7 @@ from catalog.errors import (
     EXIT_USAGE,
     OutputError,
 )
+from catalog.export import write_catalog
 from planner.cli import main
 from planner.instrument import Instrument
 from tests.fakes import install_fake_loader
@@ -186,7 +186,9 @@ def test_class_spelling_and_text_fluxes_are_read_as_the_clean_catalogue(tmp_path
     # a hand-edited CSV: "Galactic", " extragalactic", fluxes read as text (one empty)
     df = _catalog()
     edited = df.assign(s353_jy=df.s857_jy / 20, s545_jy=df.s857_jy / 5)
-    edited["class"] = edited["class"].map({"galactic": "Galactic", "extragalactic": " extragalactic"})
+    edited["class"] = edited["class"].map(
+        {"galactic": "Galactic", "extragalactic": " extragalactic"}
+    )
     edited["s857_jy"] = edited["s857_jy"].map(repr).astype(object)
     edited.loc[3, "s857_jy"] = ""
     write_catalog(edited, tmp_path, provenance={"sky": "local"}, formats=("csv",))
