@@ -230,6 +230,15 @@ def _value_counts(values) -> dict[str, int]:
     return {str(a): int(b) for a, b in zip(v, n, strict=True)}
 
 
+def _whole(x) -> bool:
+    """A whole number (an int, or a float with no fraction; not a bool or a string)."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
+        return False
+    if isinstance(x, int | np.integer):
+        return True
+    return bool(np.isfinite(x)) and int(x) == x
+
+
 def build_catalog(
     *,
     sky: str = "auto",
@@ -288,9 +297,15 @@ def build_catalog(
         raise InputError(f"--sky: got {sky!r}; expected auto, iras or synthetic")
     if sed not in SED_MODELS:
         raise InputError(f"--sed: got {sed!r}; expected {' or '.join(SED_MODELS)}")
-    if int(n_mc) < 1:
-        raise InputError(f"--mc: got {n_mc}; expected a positive number of Monte Carlo draws")
-    if n_rows is not None and (int(n_rows) != n_rows or int(n_rows) < 1):
+    if not _whole(n_mc) or int(n_mc) < 1:
+        raise InputError(f"--mc: got {n_mc!r}; expected a positive number of Monte Carlo draws")
+    if not _whole(seed) or not 0 <= int(seed) < 2**63:
+        raise InputError(f"seed: got {seed!r}; expected a whole number in [0, 2**63)")
+    if not isinstance(band, bool | np.bool_):
+        raise InputError(f"band: got {band!r}; expected True or False")
+    if progress is not None and not callable(progress):
+        raise InputError(f"progress: got {progress!r}; expected None or progress(stage, i, n)")
+    if n_rows is not None and (not _whole(n_rows) or int(n_rows) < 1):
         raise InputError(f"n_rows: got {n_rows!r}; expected a positive whole number of rows")
     n_stages = len(STAGES) - (out_dir is None)
     timings: dict[str, float] = {}

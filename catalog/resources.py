@@ -241,10 +241,24 @@ def check_simulation(
 #: Fewer calibrators than any whole sky (IRAS or synthetic) selects: a lower bound for an
 #: early refusal before the sky is read.
 TYPICAL_MIN_SELECTED = 1000
+#: More calibrators than a whole sky selects (7,874 from the IRAS PSC, 7,859 from the
+#: synthetic sky): the early refusal's hint is computed for this many, so that a ``--mc``
+#: following it also passes the exact check made once the sources are selected.
+TYPICAL_MAX_SELECTED = 8000
 
 
-def check_flux_mc(n_sources: int, n_mc: int, *, max_memory_gb: float | None = None) -> None:
+def check_flux_mc(
+    n_sources: int,
+    n_mc: int,
+    *,
+    max_memory_gb: float | None = None,
+    hint_sources: int | None = None,
+) -> None:
     """Refuse a flux Monte Carlo of ``n_mc`` draws for ``n_sources`` that would not fit.
+
+    ``hint_sources`` (default ``n_sources``): the number of sources the suggested largest
+    ``--mc`` is computed for (an early check on a lower bound of ``n_sources`` suggests a
+    value that fits the real number).
 
     Raises
     ------
@@ -255,11 +269,20 @@ def check_flux_mc(n_sources: int, n_mc: int, *, max_memory_gb: float | None = No
     budget = memory_budget_bytes(max_memory_gb)
     if est <= budget:
         return
-    per = flux_mc_bytes(n_sources, 1) - flux_mc_bytes(n_sources, 0)
-    fixed = flux_mc_bytes(n_sources, 0)
+    n_hint = int(n_sources if hint_sources is None else max(hint_sources, n_sources))
+    per = flux_mc_bytes(n_hint, 1) - flux_mc_bytes(n_hint, 0)
+    fixed = flux_mc_bytes(n_hint, 0)
+    who = (
+        f"{int(n_sources):,} sources"
+        if n_hint == n_sources
+        else f"at least {int(n_sources):,} sources"
+    )
+    fits = f"--mc <= {largest_fitting(per, fixed, budget):,}"
+    if n_hint != n_sources:
+        fits += f" (for the up to {n_hint:,} calibrators a whole sky selects)"
     check_memory(
         est,
-        f"catalog build: {int(n_mc):,} Monte Carlo draws x {int(n_sources):,} sources",
+        f"catalog build: {int(n_mc):,} Monte Carlo draws x {who}",
         max_memory_gb=max_memory_gb,
-        fits=f"--mc <= {largest_fitting(per, fixed, budget):,}",
+        fits=fits,
     )

@@ -268,7 +268,7 @@ def in_pscz_mask(l_deg, b_deg, params: dict | None = None) -> np.ndarray:
 
 def _positions_outside_gaps(rng, n, draw, params):
     """n positions from ``draw(rng, m)``, none in the coverage gaps (oversample, keep)."""
-    lon_all, lat_all = [], []
+    lon_all, lat_all = [np.zeros(0)], [np.zeros(0)]  # (a tiny sky may have none of them)
     got = 0
     while got < n:
         m = int((n - got) * 1.08) + 16
@@ -733,7 +733,7 @@ def _make_pscz(rng, psc, l_deg, b_deg, in_survey, p):
     dec = np.clip(psc["dec_deg"].to_numpy()[idx] + jitter_deg[1], -90.0, 90.0)
     cosd = np.maximum(np.cos(np.radians(dec)), 1e-3)
     ra = np.mod(psc["ra_deg"].to_numpy()[idx] + jitter_deg[0] / cosd, 360.0)
-    pscz_id = np.char.add("SZ", np.char.zfill(np.arange(1, n + 1).astype(str), 6))
+    pscz_id = np.char.add("SZ", np.char.zfill(np.arange(1, n + 1).astype(str), 6)) if n else idx
     return pd.DataFrame(
         {
             "pscz_id": pscz_id.astype(str),

@@ -83,6 +83,11 @@ def _one_error_line(capsys, rc, expected_rc):
     [
         (["catalog", "build", "--seed", "-1"], "--seed"),
         (["catalog", "build", "--mc", "0"], "--mc"),
+        (["catalog", "build", "--sky", "bogus"], "--sky: got 'bogus'; expected one of auto"),
+        (["catalog", "build", "--sed", "bogus"], "--sed: got 'bogus'; expected one of paper"),
+        (["simulate", "--criterion", "foo"], "--criterion: got 'foo'; expected one of paper"),
+        (["simulate", "--search", "foo"], "--search: got 'foo'"),
+        (["simulate", "--gap-origin", "foo"], "--gap-origin: got 'foo'"),
         (["simulate", "--seed", "-1"], "--seed"),
         (["simulate", "--snr", "200,100"], "strictly increasing"),
         (["simulate", "--snr", "100,100"], "strictly increasing"),
@@ -278,6 +283,24 @@ def test_memory_hungry_runs_are_refused_up_front(
     line = _one_error_line(capsys, rc, EXIT_RESOURCE)
     assert needle in line and "GB" in line and "--max-memory-gb" in line
     assert not out.exists()
+
+
+def test_the_early_mc_hint_passes_the_exact_check(capsys, tmp_path):
+    # the early refusal runs before the sky is read; the --mc it suggests must also pass
+    # the exact check made later on the selected sources (a whole sky selects < 8,000)
+    import re
+
+    from catalog.errors import ResourceError
+    from catalog.resources import check_flux_mc
+
+    rc = main(["--max-memory-gb", "8", "catalog", "build", "--sky", "synthetic", "--mc",
+               "100000000", "--out", str(tmp_path / "o")])  # fmt: skip
+    line = _one_error_line(capsys, rc, EXIT_RESOURCE)
+    hint = int(re.search(r"--mc <= ([\d,]+)", line).group(1).replace(",", ""))
+    for n_selected in (7859, 7874):
+        check_flux_mc(n_selected, hint, max_memory_gb=8)  # no error
+    with pytest.raises(ResourceError):
+        check_flux_mc(7859, 2 * hint, max_memory_gb=8)
 
 
 def test_memory_estimate_follows_the_measured_allocation():

@@ -165,6 +165,19 @@ def check_number(
     return value
 
 
+def check_choice(value: str | None, name: str, choices) -> str | None:
+    """An option that takes one of a few words (None: the option was not given).
+
+    Raises
+    ------
+    UsageError
+        Naming the option, the value found and the words expected.
+    """
+    if value is not None and value not in choices:
+        raise UsageError(f"{name}: got {value!r}; expected one of {', '.join(choices)}")
+    return value
+
+
 def check_seed(seed: int | None, name: str = "--seed") -> int | None:
     """A random seed must be a non-negative integer below 2**63 (numpy's range)."""
     if seed is not None and not 0 <= int(seed) < 2**63:

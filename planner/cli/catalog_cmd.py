@@ -46,16 +46,25 @@ def build_cmd(
 ) -> None:
     """Build the calibrator catalogue and write calibrators.{fits,parquet,csv,vot}."""
     from catalog.atomic import output_set
-    from catalog.build import build_catalog
-    from catalog.resources import TYPICAL_MIN_SELECTED, check_flux_mc
-    from planner.cli._common import check_number, check_seed, err_console, print_json, progress
+    from catalog.build import SED_MODELS, build_catalog
+    from catalog.resources import TYPICAL_MAX_SELECTED, TYPICAL_MIN_SELECTED, check_flux_mc
+    from planner.cli._common import (
+        check_choice,
+        check_number,
+        check_seed,
+        err_console,
+        print_json,
+        progress,
+    )
 
+    check_choice(sky, "--sky", ("auto", "iras", "synthetic"))
+    check_choice(sed, "--sed", SED_MODELS)
     check_seed(seed)
     check_number(mc, "--mc", lo=1, integer=True)
     if psc is None:
         # A whole sky selects thousands of calibrators: refuse an absurd --mc at once
         # (the exact check, on the selected count, runs before the draws).
-        check_flux_mc(TYPICAL_MIN_SELECTED, mc)
+        check_flux_mc(TYPICAL_MIN_SELECTED, mc, hint_sources=TYPICAL_MAX_SELECTED)
     with output_set(out), progress(enabled=True) as bar:
         task = bar.add_task("catalogue build", total=None)
 

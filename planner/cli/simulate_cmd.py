@@ -75,11 +75,21 @@ def simulate(
     from catalog.atomic import ensure_writable_dir, output_set
     from catalog.errors import InputError
     from catalog.resources import check_simulation
+    from planner import simulation_settings as ss
     from planner.instrument import Instrument
     from planner.simulation import SimulationSettings, run_simulation, write_outputs
     from planner.usability import UsabilityModel, store_model
 
     _common.check_seed(seed)
+    for value, name, allowed in (
+        (criterion, "--criterion", ss.CRITERIA),
+        (search, "--search", ss.SEARCHES),
+        (decision, "--decision", ss.DECISIONS),
+        (s12, "--s12", ss.S12_MODES),
+        (gap_origin, "--gap-origin", ss.GAP_ORIGINS),
+        (area_weighting, "--area-weighting", ss.AREA_WEIGHTINGS),
+    ):
+        _common.check_choice(value, name, allowed)
     snrs = None
     if snr is not None:
         snrs = _common.check_list(

@@ -38,3 +38,28 @@ def test_auto_fallback_uses_n_rows_and_keeps_the_warning(monkeypatch):
 def test_bad_n_rows(bad):
     with pytest.raises(InputError, match="n_rows"):
         build.build_catalog(sky="synthetic", out_dir=None, n_rows=bad)
+
+
+@pytest.mark.parametrize("n_rows", [10, 11, 12, 13, 14, 15, 16])
+def test_the_smallest_skies_build(n_rows):
+    # seed 3 gives no PSCz galaxy at 10-13 rows, other sizes no compact HII region
+    for seed in (1, 3):
+        res = build.build_catalog(sky="synthetic", out_dir=None, n_mc=2, n_rows=n_rows, seed=seed)
+        assert len(res.flagged) == n_rows
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        ({"seed": -1}, "seed: got -1"),
+        ({"seed": "abc"}, "seed: got 'abc'"),
+        ({"seed": 2**70}, "seed: got"),
+        ({"n_mc": 1.5}, "--mc: got 1.5"),
+        ({"band": "no"}, "band: got 'no'"),
+        ({"progress": 5}, "progress: got 5"),
+        ({"n_rows": True}, "n_rows: got True"),
+    ],
+)
+def test_bad_arguments_are_named(kw, needle):
+    with pytest.raises(InputError, match=needle.replace("(", r"\(")):
+        build.build_catalog(**({"sky": "synthetic", "out_dir": None, "n_rows": 100} | kw))
