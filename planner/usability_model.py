@@ -444,15 +444,19 @@ class UsabilityModel:
                 "requirement_axis_arcmin=...) or usability.load_model(..., "
                 "requirement_arcmin=[...])"
             )
-        if snr is not None and self.snr[0] > self.detect_sigma * (1 + eps):
+        # the lowest node at or above the detection limit: a node below it (a source never
+        # detected there) says nothing about the SNRs between the limit and the next node
+        above = self.snr[self.snr >= self.detect_sigma * (1 - eps)]
+        lowest = float(above[0]) if above.size else np.inf
+        if snr is not None and lowest > self.detect_sigma * (1 + eps):
             x = np.asarray(snr, float)
-            bad = (x > self.detect_sigma) & (x < self.snr[0] * (1 - eps))
+            bad = (x > self.detect_sigma) & (x < lowest * (1 - eps))
             if np.any(bad):
                 raise OutsideGridError(
                     f"usability model: SNR {float(x[bad].flat[0]):g} lies between the "
                     f"detection limit ({self.detect_sigma:g}) and the model's lowest simulated "
-                    f"SNR ({self.snr[0]:g}); rebuild the model with SNR nodes down to "
-                    f"{self.detect_sigma:g} (the default grid has them; `pointcal simulate "
+                    f"SNR at or above it ({lowest:g}); rebuild the model with SNR nodes down "
+                    f"to {self.detect_sigma:g} (the default grid has them; `pointcal simulate "
                     "--snr ...`)"
                 )
 

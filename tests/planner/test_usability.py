@@ -111,6 +111,17 @@ def test_snr_between_detection_limit_and_lowest_node_is_refused():
     assert m(1e4, 30.0, 0.0) == pytest.approx(m(400.0, 30.0, 0.0), abs=1e-12)
 
 
+def test_a_node_below_the_detection_limit_does_not_fill_the_range_above_it():
+    # nodes at SNR 4 (never detected: P_use 0) and 50: the SNRs in (5, 50) were not simulated
+    m = _model([4.0, 50.0, 100.0], [-1.0, 0.0, 1.0], [3.0, 4.4])
+    with pytest.raises(usability.OutsideGridError, match=r"SNR 10 .*\(5\).*\(50\)"):
+        m(10.0, 30.0, 0.0)
+    assert m(4.5, 30.0, 0.0) == 0.0 and m(60.0, 30.0, 0.0) > 0.0
+    # a node at the limit itself is simulated: the range above it is interpolated
+    m5 = _model([5.0, 50.0, 100.0], [-1.0, 0.0, 1.0], [3.0, 4.4])
+    assert 0.0 <= m5(10.0, 30.0, 0.0) <= 1.0
+
+
 def test_values_in_unit_interval_and_broadcast(model):
     snr = np.geomspace(1, 1e4, 30)[:, None, None]
     psi = np.linspace(-200, 400, 25)[None, :, None]
