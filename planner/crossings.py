@@ -439,7 +439,11 @@ def chunk_passages(
     """``(source, ring, d, n_rings, ring2, bracketed)`` of the catalogue rows ``rows``.
 
     :func:`find_passages_and_pairs` on those rows, ``source`` mapped back to the catalogue
-    rows; the first half of :func:`passage_columns`.
+    rows; the first half of :func:`passage_columns`.  A passage cut by the mission's start
+    or end is left out when its pair is not in the mission: its ring of minimum ``|D|`` is
+    the first or last ring and ``D`` keeps its sign to the one neighbour (the row centre
+    passes the source before the first ring or after the last, and the ring that would
+    bracket it is outside the mission).
     """
     rows = np.asarray(rows, dtype=np.int64)
     if len(rows) and rows[-1] - rows[0] + 1 == len(rows) and (np.diff(rows) == 1).all():
@@ -457,6 +461,12 @@ def chunk_passages(
         task=task,
         lon_rad=None if lon_rad is None else lon_rad[pick],
     )
+    cut = ~bracketed & ((k_b == 0) | (k_b == len(Z) - 1))
+    if cut.any():
+        keep = np.flatnonzero(~cut)
+        src, k_b, d_b, n_rings, k2, bracketed = (
+            np.take(x, keep) for x in (src, k_b, d_b, n_rings, k2, bracketed)
+        )
     return np.take(rows, src), k_b, d_b, n_rings, k2, bracketed
 
 

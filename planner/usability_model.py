@@ -396,8 +396,10 @@ class UsabilityModel:
             raise InputError("usability: snr, psi_deg and rho_deg must be finite numbers")
         if np.any(~(req > 0)):
             raise InputError("usability: requirement_arcmin must be > 0")
-        if np.any(~(step > 0)):
-            raise InputError("usability: step_arcmin must be > 0")
+        if np.any(~(step >= 0)) or np.any(~np.isfinite(step)):
+            # 0 is a pair whose spin axes coincide (a trajectory that stood still): no gap
+            # at any phase, which the tables hold at the phase where two scans cross
+            raise InputError("usability: step_arcmin must be a finite number >= 0")
         self.check_range(snr=snr, rho_deg=rho, requirement_arcmin=req)
 
     def _passage_terms(self, snr, psi, step):

@@ -328,3 +328,30 @@ def test_sinusoidal_zero_amplitude_plan_equals_ecliptic_plan(inst):
     pd.testing.assert_frame_equal(e.crossings, s.crossings)
     for key in ("total", "weekly_min", "weekly_max", "weekly_mean", "galactic", "extragalactic"):
         assert e.summary[key] == s.summary[key]
+
+
+class TwoHour:
+    """Repoints every two hours with hourly rings: pairs of rings with the same spin axis."""
+
+    def spin_axis(self, t):
+        t = np.floor(np.asarray(t, float) * 12.0) / 12.0
+        lon = np.radians(0.9856 * t)
+        return np.stack([np.cos(lon), np.sin(lon), np.zeros_like(lon)], -1)
+
+
+def test_pairs_whose_spin_axes_coincide_are_planned_as_gapless(tmp_path):
+    from planner.scanning import PythonStrategy
+    from tests.fakes import random_calibrators
+    from tests.planner.test_usability import _model
+
+    inst = Instrument.load("planck-hfi-857")
+    model = _model([5.0, 50.0, 100.0, 200.0, 400.0], [-1.0, 0.0, 1.0], [3.0, 4.4, 6.0])
+    model.instrument_hash = inst.hash()
+    cat = random_calibrators(3000, seed=11)
+    res = av.plan_weekly(cat, PythonStrategy(TwoHour), inst, model, mission_days=20.0)
+    x = res.crossings
+    still = x["step_arcmin"].to_numpy() == 0.0
+    assert still.any() and (~still).any()
+    # each such passage gets the model's value for no gap: the value where two scans cross
+    snr = x["snr"].to_numpy()[still]
+    np.testing.assert_allclose(x["p_use"].to_numpy()[still], model(snr, 90.0, 0.0), atol=1e-12)

@@ -112,12 +112,12 @@ class Jumpy:
 
 
 class Still:
-    """A stationary spin axis (every ring the same)."""
+    """A spin axis that stands still for two days in the middle of its drift."""
 
     def spin_axis(self, t):
         t = np.asarray(t, float)
-        z = np.array([np.cos(0.3), np.sin(0.3), 0.0])
-        return np.broadcast_to(z, (len(t), 3)).copy()
+        lon = np.radians(0.9856 * (np.minimum(t, 1.5) + np.maximum(t - 3.5, 0.0)))
+        return np.stack([np.cos(lon), np.sin(lon), np.zeros_like(lon)], -1)
 
 
 @pytest.mark.parametrize("name", [s["name"] for s in list_strategies()])
@@ -167,9 +167,41 @@ def test_grazing_sources_near_the_scan_limit(inst, monkeypatch):
         out = cx.compute_crossings(cat, strat, inst)
         ref = _reference(monkeypatch, cat, strat, inst)
         assert len(ref) > 300
-        # grazing passages are in the sample: best ring far from the row centre
-        assert (ref["row_offset_arcmin"].abs() > 0.5 * ref.attrs["reach_arcmin"]).sum() > 5
+        if not isinstance(strat, Sinusoidal):  # (its latitude excursion crosses these deeply)
+            # grazing passages are in the sample: best ring far from the row centre
+            assert (ref["row_offset_arcmin"].abs() > 0.5 * ref.attrs["reach_arcmin"]).sum() > 5
         _assert_same(out, ref)
+
+
+@pytest.mark.parametrize("strat", [Ecliptic(), Sinusoidal(10.0, 2.0, 45.0)], ids=str)
+def test_passages_cut_by_the_mission_edge_keep_only_those_with_their_pair(inst, strat):
+    # near the ecliptic poles passages last days: a mission's first and last rings cut many.
+    # A short mission's passages are the year's passages whose best ring it holds, and a
+    # passage whose row-centre transit is outside it (best ring at its edge, no sign
+    # change of D) is not one: the ring that brackets the source is not in the mission.
+    yc, reach = cx.row_geometry_rad(inst)
+    edge = np.degrees(np.radians(inst.boresight_deg) + yc)
+    cat = pd.concat([_sky(1500, seed=8), _sky(800, seed=9, lat_lo=edge - 3.0, lat_hi=89.0)])
+    cat["name"] = [f"c{i}" for i in range(len(cat))]
+    year = cx.compute_crossings(cat, strat, inst, mission_days=365.25)
+    for days in (7.0, 30.0):
+        short = cx.compute_crossings(cat, strat, inst, mission_days=days)
+        last = int(round(days * 24)) - 1
+        assert not (short["ring"].isin([0, last]) & ~short["bracketed"]).any()
+        key = ["source_index", "ring"]
+        both = short[key + ["row_offset_arcmin", "bracketed"]].merge(
+            year[key + ["row_offset_arcmin", "bracketed"]], on=key, how="left", indicator=True
+        )
+        same = (both["_merge"] == "both").to_numpy()
+        if isinstance(strat, Sinusoidal):
+            # a long passage may hold two minima of |D|: cut short, its best ring can be the
+            # earlier one, a transit inside the mission (bracketed) all the same
+            assert both.loc[~same, "bracketed_x"].all()
+        else:
+            assert same.all()  # no passage the year places elsewhere
+        m = both[same]
+        np.testing.assert_allclose(m["row_offset_arcmin_x"], m["row_offset_arcmin_y"])
+        assert (m["bracketed_x"] == m["bracketed_y"]).all()
 
 
 @pytest.mark.parametrize(

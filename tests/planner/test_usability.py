@@ -175,6 +175,21 @@ def test_step_mapping(model):
     assert np.all(beyond <= widest + 1e-12) and np.all(beyond >= 0)
 
 
+def test_a_pair_that_did_not_move_has_no_gap_at_any_phase(model):
+    # step 0 (a trajectory that stood still between the two rings): the gap s |cos psi| is
+    # 0 at every phase, as for the nominal step where two scans cross (psi = 90 deg)
+    psi = np.array([0.0, 30.0, 60.0, 89.0])
+    for snr in (20.0, 150.0):
+        np.testing.assert_allclose(
+            model(snr, psi, 0.0, step_arcmin=0.0), np.full(4, model(snr, 90.0, 0.0)), atol=1e-12
+        )
+        many = model.evaluate_many([snr] * 4, psi, [0.0], [4.4], step_arcmin=np.zeros(4))
+        np.testing.assert_allclose(many[0, 0], model(snr, 90.0, 0.0), atol=1e-12)
+    for bad in (-1.0, np.nan, np.inf):
+        with pytest.raises(InputError, match="step_arcmin must be a finite number >= 0"):
+            model(100.0, 30.0, 0.0, step_arcmin=bad)
+
+
 def test_wide_gaps_match_direct_simulation(inst):
     # P_use of a crossing whose step is 3.0' or 3.5' (sinusoidal strategies), read from the
     # nominal 2.5' model, against a model simulated directly with that step.  The old
