@@ -157,12 +157,66 @@ def check_plan(
         return
     per_day = plan_bytes(24.0 / float(ring_hours), n_sources) - 50e6
     days = largest_fitting(per_day, 50e6, memory_budget_bytes(max_memory_gb))
+    # (called with 0 sources before the catalogue is read: the pointing history alone)
+    who = f" x {n_sources:,} sources" if n_sources else ", the pointing history alone"
     check_memory(
         est,
-        f"{what}: {k:.3g} rings ({mission_days:g} days of {ring_hours:g} h rings) x "
-        f"{n_sources:,} sources",
+        f"{what}: {k:.3g} rings ({mission_days:g} days of {ring_hours:g} h rings){who}",
         max_memory_gb=max_memory_gb,
         fits=f"--mission-days <= {days:,} at this ring length (ring_hours)",
+    )
+
+
+#: Client memory of a sweep (measured with tracemalloc on a 200-strategy x 3 x 3 sweep of
+#: one year, peak 11.9 kB per result row): per strategy object, per result row, and per
+#: week of a row's weekly table (with a margin for the tables' copies when written).
+SWEEP_BYTES_PER_STRATEGY = 400
+SWEEP_BYTES_PER_ROW = 2500
+SWEEP_BYTES_PER_ROW_WEEK = 234
+
+
+def sweep_bytes(n_strategies: float, n_rows: float, n_weeks: float) -> float:
+    """Peak client memory of a sweep's strategies and result tables."""
+    per_row = SWEEP_BYTES_PER_ROW + SWEEP_BYTES_PER_ROW_WEEK * float(n_weeks)
+    return float(n_strategies) * SWEEP_BYTES_PER_STRATEGY + float(n_rows) * per_row + 50e6
+
+
+def check_sweep(
+    n_strategies: float,
+    n_rho: int,
+    n_requirements: int,
+    mission_days: float,
+    *,
+    max_memory_gb: float | None = None,
+) -> None:
+    """Refuse a sweep whose grid and result tables would not fit the budget.
+
+    Called before the strategies are built (a grid of millions takes minutes to build).
+
+    Raises
+    ------
+    ResourceError
+        With the estimate and the largest number of strategy x rho x requirement rows
+        that would fit.
+    """
+    n_weeks = max(float(mission_days) / 7.0, 1.0) + 1.0
+    n_rows = float(n_strategies) * n_rho * n_requirements
+    est = sweep_bytes(n_strategies, n_rows, n_weeks)
+    budget = memory_budget_bytes(max_memory_gb)
+    if est <= budget:
+        return
+    per_row = SWEEP_BYTES_PER_STRATEGY / max(n_rho * n_requirements, 1) + (
+        SWEEP_BYTES_PER_ROW + SWEEP_BYTES_PER_ROW_WEEK * n_weeks
+    )
+    check_memory(
+        est,
+        f"plan sweep: {n_strategies:,.0f} strategies x {n_rho} rho x {n_requirements} "
+        f"requirements = {n_rows:,.0f} result rows of {n_weeks:.0f} weeks",
+        max_memory_gb=max_memory_gb,
+        fits=(
+            f"at most {largest_fitting(per_row, 50e6, budget):,} strategy x rho x "
+            "requirement rows (a coarser --amplitude-deg/--periods/--phase-deg grid)"
+        ),
     )
 
 

@@ -327,6 +327,11 @@ def run_sweep(
     dup = sorted(k for k, n in Counter(keys).items() if n > 1)
     if dup:
         raise InputError(f"strategies: duplicated strategy {dup[0]!r}; expected each once")
+    from catalog.resources import check_sweep
+
+    check_sweep(len(strategies), len(rho_deg_list), len(requirement_list), mission_days)
+    if out_dir is None:
+        raise InputError("out_dir: got None; expected a folder for the sweep's part files")
     n_weeks = n_weeks_for(mission_days)
     default_complete = np.broadcast_to(
         complete_weeks(mission_days), (len(rho_deg_list), len(requirement_list), n_weeks)

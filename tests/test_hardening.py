@@ -271,6 +271,23 @@ def test_cache_dir_that_is_a_file(tmp_path, capsys, monkeypatch, cat_file):
         (["simulate", "--realisations", "100000"], "--realisations <="),
         (["catalog", "build", "--sky", "synthetic", "--mc", "1000000"], "--mc <="),
         (["plan", "weekly", "--mission-days", "1e7"], "--mission-days <="),
+        (
+            [
+                "plan",
+                "sweep",
+                "--amplitude-deg",
+                "0:10:0.01",
+                "--periods",
+                "1:100:1",
+                "--phase-deg",
+                "0:359:1",
+                "--rho",
+                "0",
+                "--requirement-arcmin",
+                "4.4",
+            ],
+            "36,036,000 strategies",
+        ),  # fmt: skip
     ],
 )
 def test_memory_hungry_runs_are_refused_up_front(
@@ -321,6 +338,29 @@ def test_memory_estimate_follows_the_measured_allocation():
         max_repointings=st.max_repointings, n_detectors=inst.n_detectors, workers=1,
     )  # fmt: skip
     assert peak < est
+
+
+def test_sweep_memory_estimate_bounds_the_measured_peak(tmp_path, fake_model, cat_file):
+    """The sweep's estimate bounds the client's traced peak (strategies and tables)."""
+    import tracemalloc
+
+    from catalog.resources import sweep_bytes
+    from planner.sweep import load_inputs, run_sweep, sinusoidal_grid
+
+    cat, inst, model, _ = load_inputs(cat_file, instrument="planck-hfi-857", usability=None)
+    peaks, sizes = [], []
+    for phases in ([0.0], [0.0, 90.0], np.arange(0.0, 360.0, 22.5)):  # (the first: warm-up)
+        tracemalloc.start()
+        strategies = sinusoidal_grid([2.5, 5.0, 10.0], [1.0, 2.0, 4.0], phases)
+        run_sweep(cat, strategies, inst, model, rho_deg_list=[-1.0, 0.0, 2.0],
+                  requirement_list=[4.4, 4.0], out_dir=tmp_path / f"s{len(phases)}",
+                  scheduler="synchronous")  # fmt: skip
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        sizes.append(len(strategies))
+    # what grows with the grid (the fixed 50 MB of the estimate aside) is bounded
+    est = [sweep_bytes(n, n * 6, 54) for n in sizes]
+    assert 0 < peaks[2] - peaks[1] < est[2] - est[1]
 
 
 # ------------------------------------------------------------------------ output sets

@@ -77,7 +77,7 @@ def add_sweep(plan_app: typer.Typer) -> None:
         """Sweep sinusoidal strategies (A, n, phi) x rho x requirement; write sweep.* and
         report.html."""
         from catalog.atomic import output_set
-        from catalog.resources import check_plan
+        from catalog.resources import check_plan, check_sweep
         from planner.cli._common import (
             check_list,
             check_number,
@@ -105,13 +105,16 @@ def add_sweep(plan_app: typer.Typer) -> None:
                 f"--strategy {strategy!r}: the sweep grid is defined for 'sinusoidal' "
                 "(amplitude x periods x phase); expected --strategy sinusoidal"
             )
-        # Build (and so validate, e.g. A > 10 deg) every strategy before any heavy work.
-        strategies = sinusoidal_grid(
+        grid = (
             parse_float_list(amplitude_deg, "--amplitude-deg"),
             parse_float_list(periods, "--periods"),
             parse_float_list(phase_deg, "--phase-deg"),
-            force=force,
         )
+        # the grid's size before it is built (millions of strategies take minutes)
+        n_grid = len(set(grid[0])) * len(set(grid[1])) * len({round(p % 360.0, 9) for p in grid[2]})
+        check_sweep(n_grid, len(rhos), len(reqs), mission_days)
+        # Build (and so validate, e.g. A > 10 deg) every strategy before any heavy work.
+        strategies = sinusoidal_grid(*grid, force=force)
         # Each worker plans one strategy at a time: the rings of the longest-sampled one.
         ring_hours = min(float(getattr(st, "ring_hours", 1.0)) for st in strategies)
         check_plan(mission_days, ring_hours, 0, what="plan sweep")
