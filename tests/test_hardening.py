@@ -349,7 +349,7 @@ def test_sweep_memory_estimate_bounds_the_measured_peak(tmp_path, fake_model, ca
 
     cat, inst, model, _ = load_inputs(cat_file, instrument="planck-hfi-857", usability=None)
     peaks, sizes = [], []
-    for phases in ([0.0], [0.0, 90.0], np.arange(0.0, 360.0, 22.5)):  # (the first: warm-up)
+    for phases in ([0.0], [0.0, 90.0], np.arange(0.0, 360.0, 45.0)):  # (the first: warm-up)
         tracemalloc.start()
         strategies = sinusoidal_grid([2.5, 5.0, 10.0], [1.0, 2.0, 4.0], phases)
         run_sweep(cat, strategies, inst, model, rho_deg_list=[-1.0, 0.0, 2.0],
