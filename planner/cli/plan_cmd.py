@@ -173,6 +173,11 @@ def weekly(
     typer.echo(
         f"  galactic {s['galactic']['total']:.1f}, extragalactic {s['extragalactic']['total']:.1f}"
     )
+    if not result.weekly["complete"].any():
+        typer.echo(
+            "  note: the mission is shorter than a week: the weekly figures describe its one "
+            "partial week"
+        )
     for key, path in paths.items():
         typer.echo(f"  {key}: {path}")
 

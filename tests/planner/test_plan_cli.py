@@ -113,6 +113,7 @@ def test_plan_weekly_sinusoidal_params_and_human_output(tmp_path, capsys, fake_m
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     assert "expected usable calibrators" in cap.out
+    assert "shorter than a week" not in cap.out
     s = json.loads((out / "summary.json").read_text())
     assert s["strategy"]["params"]["amplitude_deg"] == 7.5
     assert s["strategy"]["params"]["periods"] == 2.0
@@ -281,3 +282,17 @@ def test_plan_weekly_with_saved_real_model(tmp_path, capsys, catalog_file):
     err = capsys.readouterr().err
     assert rc != 0 and "instrument" in err
     assert not (tmp_path / "x" / "summary.json").exists()
+
+
+def test_a_mission_shorter_than_a_week_says_its_figures_are_the_partial_week(
+    tmp_path, capsys, fake_model, catalog_file
+):
+    out = tmp_path / "short"
+    argv = ["plan", "weekly", "--catalog", str(catalog_file), "--mission-days", "3",
+            "--no-report", "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    assert "shorter than a week: the weekly figures describe its one partial week" in (
+        capsys.readouterr().out
+    )
+    s = json.loads((out / "summary.json").read_text())
+    assert s["weekly_min"] == s["weekly_max"] == pytest.approx(s["total"])
