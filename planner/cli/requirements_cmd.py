@@ -7,16 +7,24 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError
+from catalog.errors import InputError, UsageError
+
+
+def _channel(value, name: str):
+    """The preset channel; an unknown one is a usage error naming the option."""
+    from planner.requirements import get_channel
+
+    try:
+        return get_channel(value, name=name)
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def _int_channels(text: str) -> list[int]:
     from planner.cli._common import parse_float_list
-    from planner.requirements import get_channel
 
-    return [
-        get_channel(v, name="--channels").freq_ghz for v in parse_float_list(text, "--channels")
-    ]
+    values = parse_float_list(text, "--channels")
+    return list(dict.fromkeys(_channel(v, "--channels").freq_ghz for v in values))
 
 
 def _fmt(x, nd: int = 2) -> str:
@@ -41,14 +49,16 @@ def requirements(
     """Maximum random pointing error and roll-angle requirement per HFI channel (Knox's
     formula, bins of 50, 2 <= l <= 3000), and the effective-boresight / roll error budget."""
     from planner.cli._common import out_console, parse_float_list, print_json
-    from planner.requirements import get_channel, plot_requirements, requirements_report
+    from planner.requirements import plot_requirements, requirements_report
 
-    fsky_list = parse_float_list(fsky, "--fsky")
+    fsky_list = list(dict.fromkeys(parse_float_list(fsky, "--fsky")))  # each once
     for f in fsky_list:
         if not (0.0 < f <= 1.0):
-            raise InputError(f"--fsky {f:g}: expected a sky fraction in (0, 1]")
+            raise UsageError(f"--fsky {f:g}: expected a sky fraction in (0, 1]")
+    if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):
+        raise UsageError(f"--plot {plot}: expected a file name ending in .png, .pdf or .svg")
     chans = _int_channels(channels)
-    bch = get_channel(channel, name="--channel")
+    bch = _channel(channel, "--channel")
     report = requirements_report(chans, fsky_list, budget_channel=bch.freq_ghz)
     if plot is not None:
         plot_requirements(plot, bch.freq_ghz, fsky_list=fsky_list)

@@ -354,16 +354,23 @@ def test_cli_table(capsys):
         (["--fsky", "abc"], "--fsky"),
         (["--channels", "100,144"], "--channels 144"),
         (["--channel", "857"], "--channel 857"),
-        (["--plot", "out.jpg"], ".png"),
+        (["--plot", "out.jpg"], "--plot out.jpg: expected a file name ending in .png"),
     ],
 )
 def test_cli_bad_input(args, needle, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     rc = main(["requirements", *args])
     cap = capsys.readouterr()
-    assert rc != 0
+    assert rc == 2  # an option value out of range: a usage error
     assert cap.out == ""
     err = cap.err.strip()
     assert err.startswith("error:") and needle in err
     assert len(err.splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_repeated_sky_fraction_is_listed_once(capsys):
+    assert main(["requirements", "--json", "--fsky", "0.7,0.7,1", "--channels", "143,143"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert sorted(r["fsky"] for r in rep["pointing"]) == [0.7, 1.0]
+    assert all(r["freq_ghz"] == 143 for r in rep["pointing"])
