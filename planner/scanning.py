@@ -222,6 +222,12 @@ def _number(name: str, value, strategy: str) -> float:
             f"strategy {strategy!r}: parameter {name}={str(value).lower()} is a boolean; "
             "expected a number"
         )
+    if isinstance(value, str | bytes):
+        # text is refused even when it reads as a number (TOML "7.5" is a string)
+        raise InputError(
+            f"strategy {strategy!r}: parameter {name}={value!r} is text; expected a number "
+            "(in a TOML file: without quotes)"
+        )
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -382,12 +388,10 @@ class Sinusoidal(Ecliptic):
         n = _number("periods", periods, self.name)
         phi = _number("phase_deg", phase_deg, self.name)
         if not isinstance(force, bool | np.bool_):
-            if str(force).lower() in ("true", "1", "yes"):
-                force = True
-            elif str(force).lower() in ("false", "0", "no"):
-                force = False
-            else:
-                raise InputError(f"strategy {self.name!r}: force={force!r}; expected true or false")
+            raise InputError(
+                f"strategy {self.name!r}: force={force!r}; expected true or false (a boolean; "
+                "in a TOML file: without quotes)"
+            )
         if not n >= 1:
             raise InputError(
                 f"strategy {self.name!r}: periods={n:g}; expected >= 1 oscillation per year"
@@ -550,16 +554,26 @@ def _read_toml(path: Path) -> dict:
     return data
 
 
-def _import_python(spec: str, params: dict) -> PythonStrategy:
-    """``"package.module:Class"`` or ``"path/to/file.py:Class"`` -> PythonStrategy."""
+def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonStrategy:
+    """``"package.module:Class"`` or ``"path/to/file.py:Class"`` -> PythonStrategy.
+
+    ``base``: the folder of the strategy TOML that names the file; a relative file path is
+    looked up there first, then in the current folder.
+    """
     mod_name, _, cls_name = spec.rpartition(":")
     if not mod_name or not cls_name:
         raise InputError(f"strategy {spec!r}: expected module:Class or file.py:Class")
     try:
         if mod_name.endswith(".py"):
             path = Path(mod_name)
-            if not path.is_file():
-                raise InputError(f"strategy {spec!r}: file {path} not found")
+            tried = [path]
+            if base is not None and not path.is_absolute():
+                tried.insert(0, base / path)
+            found = [t for t in tried if t.is_file()]
+            if not found:
+                where = " or ".join(str(t.absolute()) for t in tried)
+                raise InputError(f"strategy {spec!r}: file {path} not found (looked for {where})")
+            path = found[0]
             mspec = importlib.util.spec_from_file_location(f"_pointcal_user_{path.stem}", path)
             module = importlib.util.module_from_spec(mspec)
             mspec.loader.exec_module(module)
@@ -567,6 +581,14 @@ def _import_python(spec: str, params: dict) -> PythonStrategy:
             module = importlib.import_module(mod_name)
     except InputError:
         raise
+    except ModuleNotFoundError as exc:
+        hint = ""
+        if exc.name == mod_name.split(".")[0] and not mod_name.endswith(".py"):
+            hint = (
+                f"; for a file give its path ({mod_name.replace('.', '/')}.py:{cls_name}), "
+                "for a module put its folder on PYTHONPATH"
+            )
+        raise InputError(f"strategy {spec!r}: cannot import {mod_name} ({exc}){hint}") from None
     except Exception as exc:  # user code: report the failure as bad input
         raise InputError(f"strategy {spec!r}: cannot import {mod_name} ({exc})") from None
     obj = getattr(module, cls_name, None)
@@ -580,7 +602,13 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
     file_params = dict(data.get("params", {}))
     merged = {**file_params, **params}
     if "python" in data:
-        return _import_python(str(data["python"]), merged)
+        if "class" in data:
+            raise InputError(
+                f"{where}: both class = {data['class']!r} and python = {data['python']!r}; "
+                "expected one of them"
+            )
+        base = None if where.startswith(str(PRESET_DIR)) else Path(where).parent
+        return _import_python(str(data["python"]), merged, base)
     cls_name = str(data.get("class", "")).lower()
     if cls_name not in BUILTIN_CLASSES:
         raise InputError(

@@ -220,6 +220,45 @@ def test_python_strategy_from_file(tmp_path):
     np.testing.assert_allclose(load_strategy(toml).spin_axis([0.0]), [[0.0, 0.0, 1.0]], atol=1e-15)
 
 
+def test_toml_python_path_is_found_beside_the_toml(tmp_path, monkeypatch):
+    sub = tmp_path / "strat"
+    sub.mkdir()
+    (sub / "userstrat.py").write_text(USER_CODE)
+    toml = sub / "py.toml"
+    toml.write_text('python = "userstrat.py:Polar"\n')
+    monkeypatch.chdir(tmp_path)  # not the TOML's folder
+    assert isinstance(load_strategy(toml), PythonStrategy)
+    (sub / "missing.toml").write_text('python = "nope.py:Polar"\n')
+    with pytest.raises(InputError, match=r"nope\.py not found \(looked for .*strat/nope\.py or"):
+        load_strategy(sub / "missing.toml")
+    both = sub / "both.toml"
+    both.write_text('class = "ecliptic"\npython = "userstrat.py:Polar"\n')
+    with pytest.raises(InputError, match="both class = 'ecliptic' and python"):
+        load_strategy(both)
+
+
+@pytest.mark.parametrize(
+    "line, needle",
+    [
+        ('amplitude_deg = "7.5"', "amplitude_deg='7.5' is text; expected a number"),
+        ('force = "yes"', "force='yes'; expected true or false"),
+        ('ring_hours = "1"', "ring_hours='1' is text"),
+    ],
+)
+def test_toml_values_of_the_wrong_type_are_refused(tmp_path, line, needle):
+    f = tmp_path / "typed.toml"
+    f.write_text(f'class = "sinusoidal"\n[params]\n{line}\n')
+    with pytest.raises(InputError, match=needle):
+        load_strategy(f)
+
+
+def test_a_module_that_is_a_file_in_the_current_folder_gets_a_hint(tmp_path, monkeypatch):
+    (tmp_path / "mystrat_hint.py").write_text(USER_CODE)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(InputError, match=r"give its path \(mystrat_hint\.py:Polar\)"):
+        load_strategy("mystrat_hint:Polar")
+
+
 def test_python_strategy_from_module(tmp_path, monkeypatch):
     (tmp_path / "mystrats.py").write_text(USER_CODE)
     monkeypatch.syspath_prepend(str(tmp_path))
