@@ -447,10 +447,18 @@ class PythonStrategy(ScanningStrategy):
 
     description = "user Python class implementing spin_axis(t_days) -> (N, 3) unit vectors"
 
-    def __init__(self, obj, name: str | None = None, **params):
+    def __init__(self, obj, name: str | None = None, *, source: dict | None = None, **params):
+        defaults = {}
         if inspect.isclass(obj):
             cls = obj
-            _check_params(cls.__name__, params, _init_params(cls))
+            valid = _init_params(cls)
+            _check_params(cls.__name__, params, valid)
+            # the constructor's plain defaults are recorded too (provenance, --start)
+            defaults = {
+                k: v
+                for k, v in (valid or {}).items()
+                if isinstance(v, bool | int | float | str) and k not in params
+            }
             try:
                 obj = cls(**params)
             except Exception as exc:  # user code: any failure is the strategy's
@@ -464,7 +472,9 @@ class PythonStrategy(ScanningStrategy):
             )
         self._obj = obj
         self.name = name or type(obj).__name__
-        self.params = dict(params)
+        self.params = {**defaults, **params}
+        cls = type(obj)
+        self.source = dict(source) if source else {"class": f"{cls.__module__}.{cls.__qualname__}"}
         rh = getattr(obj, "ring_hours", RING_HOURS)
         self.ring_hours = _number("ring_hours", rh, self.name)
         if self.ring_hours < MIN_RING_HOURS:
@@ -487,7 +497,15 @@ class PythonStrategy(ScanningStrategy):
 
     def with_params(self, **params) -> ScanningStrategy:
         """A new instance of the wrapped class with some parameters changed (same name)."""
-        return PythonStrategy(type(self._obj), name=self.name, **{**self.params, **params})
+        return PythonStrategy(
+            type(self._obj), name=self.name, source=self.source, **{**self.params, **params}
+        )
+
+    def to_dict(self) -> dict:
+        """``{"name", "params", "ring_hours", "source"}``: ``source`` says where the class
+        came from (``python``: the ``file.py:Class`` or ``module:Class`` given, ``file`` and
+        ``sha256`` of a file), so that a run can be traced to the code that planned it."""
+        return super().to_dict() | {"ring_hours": self.ring_hours, "source": dict(self.source)}
 
 
 BUILTIN_CLASSES: dict[str, type[ScanningStrategy]] = {
@@ -594,7 +612,14 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
     obj = getattr(module, cls_name, None)
     if obj is None:
         raise InputError(f"strategy {spec!r}: {mod_name} has no attribute {cls_name!r}")
-    return PythonStrategy(obj, **params)
+    source = {"python": spec}
+    if mod_name.endswith(".py"):
+        source |= {"file": str(path.absolute()), "sha256": _sha256(path)}
+    return PythonStrategy(obj, source=source, **params)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:

@@ -259,6 +259,45 @@ def test_a_module_that_is_a_file_in_the_current_folder_gets_a_hint(tmp_path, mon
         load_strategy("mystrat_hint:Polar")
 
 
+DRIFT_CODE = textwrap.dedent(
+    """
+    import numpy as np
+
+    class Drift:
+        def __init__(self, start_lon_deg=0.0, rate=1.0):
+            self.lon0, self.rate = np.radians(start_lon_deg), np.radians(rate)
+
+        def spin_axis(self, t):
+            lon = self.lon0 + self.rate * np.asarray(t, float)
+            return np.stack([np.cos(lon), np.sin(lon), np.zeros_like(lon)], -1)
+    """
+)
+
+
+def test_python_strategy_records_its_code_and_defaults_and_takes_a_start(tmp_path):
+    import hashlib
+
+    f = tmp_path / "drift.py"
+    f.write_text(DRIFT_CODE)
+    s = load_strategy(f"{f}:Drift")
+    d = s.to_dict()
+    assert d["params"] == {"start_lon_deg": 0.0, "rate": 1.0}  # the constructor's defaults
+    assert d["ring_hours"] == 1.0
+    assert d["source"] == {
+        "python": f"{f}:Drift",
+        "file": str(f.absolute()),
+        "sha256": hashlib.sha256(f.read_bytes()).hexdigest(),
+    }
+    # --start sets the class's own start_lon_deg (the anti-Sun longitude of the date)
+    late = s.at_start("2009-08-13")
+    assert abs(late.params["start_lon_deg"] - 320.3) < 1.0
+    assert late.to_dict()["source"] == d["source"]
+    lon = np.degrees(np.arctan2(*late.spin_axis([0.0])[0, 1::-1])) % 360
+    assert abs(lon - late.params["start_lon_deg"]) < 1e-9
+    f.write_text(DRIFT_CODE + "\n# edited\n")
+    assert load_strategy(f"{f}:Drift").hash() != s.hash()  # other code, other strategy
+
+
 def test_python_strategy_from_module(tmp_path, monkeypatch):
     (tmp_path / "mystrats.py").write_text(USER_CODE)
     monkeypatch.syspath_prepend(str(tmp_path))
