@@ -13,6 +13,7 @@ simulated by other code is rebuilt, :func:`cached_model`),
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -163,8 +164,9 @@ def load_model(
 
     Parameters
     ----------
-    instrument : planner.instrument.Instrument
-        The instrument the model must have been built for.
+    instrument : planner.instrument.Instrument, str or path-like
+        The instrument the model must have been built for (a preset name or an
+        instrument TOML file is loaded).
     path : path-like, optional
         A model file written by :meth:`UsabilityModel.save` (``pointcal simulate``).
     settings : planner.simulation.SimulationSettings, optional
@@ -189,7 +191,12 @@ def load_model(
     --------
     >>> from planner.instrument import Instrument  # doctest: +SKIP
     >>> m = load_model(Instrument.load("planck-hfi-857"), "reports/sim/usability.npz")  # doctest: +SKIP
+    >>> m = load_model("planck-hfi-857")  # a preset name or TOML path works too  # doctest: +SKIP
     """
+    if isinstance(instrument, str | os.PathLike):
+        from planner.instrument import Instrument  # noqa: PLC0415
+
+        instrument = Instrument.load(instrument)
     if path is not None:
         model = UsabilityModel.load(path)
         model.check_range(rho_deg=rho_deg, requirement_arcmin=requirement_arcmin)

@@ -474,3 +474,14 @@ def test_covering_settings_refuses_absurd_values_at_once(kw, needle):
     # an absurd value must be refused before any node list is built (no overflow, no hang)
     with pytest.raises(InputError, match=needle):
         usability.covering_settings(None, **kw)
+
+
+def test_load_model_takes_an_instrument_name(model, inst, tmp_path):
+    f = tmp_path / "m.npz"
+    model.instrument_hash = inst.hash()
+    model.instrument_name = inst.name
+    model.save(f)
+    by_name = usability.load_model("planck-hfi-857", f)
+    assert by_name.instrument_hash == inst.hash()
+    with pytest.raises(InputError, match="planck-hfi-999"):
+        usability.load_model("planck-hfi-999", f)
