@@ -478,9 +478,7 @@ def test_covering_settings_refuses_absurd_values_at_once(kw, needle):
 
 def test_load_model_takes_an_instrument_name(model, inst, tmp_path):
     f = tmp_path / "m.npz"
-    model.instrument_hash = inst.hash()
-    model.instrument_name = inst.name
-    model.save(f)
+    model.save(f)  # (built for planck-hfi-857)
     by_name = usability.load_model("planck-hfi-857", f)
     assert by_name.instrument_hash == inst.hash()
     with pytest.raises(InputError, match="planck-hfi-999"):
