@@ -32,6 +32,7 @@ EXIT_CODES: dict[int, str] = {
     5: "output: --out cannot be written, is in use by another run, or disk full",
     6: "resource: the run would exceed the memory budget (--max-memory-gb)",
     130: "interrupted (Ctrl-C)",
+    143: "terminated (SIGTERM, e.g. a batch system's time limit)",
 }
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
@@ -40,6 +41,7 @@ EXIT_INPUT = 4
 EXIT_OUTPUT = 5
 EXIT_RESOURCE = 6
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 class PointcalError(Exception):

@@ -666,8 +666,13 @@ def test_ctrl_c_is_one_line_and_130(monkeypatch, capsys, cat_file, fake_model, t
     assert not out.exists()
 
 
-def test_real_ctrl_c_on_the_console_script(tmp_path):
-    """SIGINT to a running ``pointcal simulate``: exit 130, one line, nothing left behind."""
+@pytest.mark.parametrize(
+    "sig_name, code, word",
+    [("SIGINT", EXIT_INTERRUPTED, "interrupted"), ("SIGTERM", 143, "terminated")],
+)
+def test_real_ctrl_c_on_the_console_script(tmp_path, sig_name, code, word):
+    """SIGINT (or SIGTERM) to a running ``pointcal simulate``: exit 130 (143), one line,
+    nothing left behind."""
     import shutil
     import signal
     import subprocess
@@ -694,15 +699,15 @@ def test_real_ctrl_c_on_the_console_script(tmp_path):
         assert first.startswith("simulating") and lock.exists(), (
             first + proc.communicate()[1].decode()
         )
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, sig_name))
         _, err = proc.communicate(timeout=120)  # a hang guard, not a timing assertion
     finally:
         if proc.poll() is None:
             proc.kill()
     err = err.decode()
-    assert proc.returncode == EXIT_INTERRUPTED, err
+    assert proc.returncode == code, err
     lines = [ln for ln in err.strip().splitlines() if ln.startswith("error:")]
-    assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in err
+    assert len(lines) == 1 and word in lines[0] and "Traceback" not in err
     assert not out.exists() and not lock.exists()
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+import signal
 import sys
 import traceback
 
@@ -22,6 +23,7 @@ from catalog.errors import (
     EXIT_INTERRUPTED,
     EXIT_OUTPUT,
     EXIT_RESOURCE,
+    EXIT_TERMINATED,
     PointcalError,
 )
 from planner.cli import _help
@@ -130,6 +132,27 @@ def _is_interrupt(exc: BaseException) -> bool:
     return False
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread: every Ctrl-C clean-up (output sets rolled back,
+    workers stopped) runs for it too."""
+
+
+_TERMINATED = {"on": False}
+
+
+def _on_sigterm(signum, frame) -> None:  # noqa: ARG001 - the signal handler's signature
+    _TERMINATED["on"] = True
+    raise Terminated()
+
+
+def _interrupted() -> int:
+    if _TERMINATED["on"]:
+        _say("terminated (SIGTERM); no partial output set was left")
+        return EXIT_TERMINATED
+    _say("interrupted (Ctrl-C); no partial output set was left")
+    return EXIT_INTERRUPTED
+
+
 def _fail(exc: BaseException) -> int:
     """Print one line for ``exc`` (and its traceback under --debug); return the exit code."""
     if _debug_on():
@@ -138,8 +161,7 @@ def _fail(exc: BaseException) -> int:
         _say(str(exc))
         return int(exc.exit_code)
     if _is_interrupt(exc):
-        _say("interrupted (Ctrl-C); no partial output set was left")
-        return EXIT_INTERRUPTED
+        return _interrupted()
     if isinstance(exc, MemoryError):
         _say(
             f"out of memory ({exc or 'allocation failed'}); reduce the run's size or raise "
@@ -163,9 +185,12 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``pointcal`` console script; returns the exit code."""
     _DEBUG["on"] = False
     saved_budget = os.environ.get("POINTCAL_MAX_MEMORY_GB")
+    if argv is None:  # the console script: a SIGTERM cleans up as Ctrl-C does
+        _TERMINATED["on"] = False
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         rc = _main(argv)
-        if argv is None and rc == EXIT_INTERRUPTED:
+        if argv is None and rc in (EXIT_INTERRUPTED, EXIT_TERMINATED):
             # The console script after Ctrl-C: the output sets are already rolled back and
             # the line printed; skip the interpreter's exit handlers (a Dask cluster's
             # would wait for its workers for many seconds) and stop now.
@@ -188,7 +213,7 @@ def _main(argv: list[str] | None) -> int:
         rc = app(args=argv, standalone_mode=False)
         if isinstance(rc, int):
             if rc == EXIT_INTERRUPTED:  # typer turned Ctrl-C into this code, silently
-                _say("interrupted (Ctrl-C); no partial output set was left")
+                return _interrupted()
             return rc
     except SystemExit as exc:  # typer/click exits (e.g. --help) pass through
         return int(exc.code or 0) if not isinstance(exc.code, str) else 1
