@@ -19,7 +19,7 @@ import uuid
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 
-from catalog.errors import InputError, ServiceError
+from catalog.errors import InputError, ServiceError, UsageError
 
 #: Seconds allowed to reach an existing scheduler before giving up with ServiceError.
 CONNECT_TIMEOUT_S = 5
@@ -102,6 +102,13 @@ def connect(scheduler=None, *, n_workers: int | None = None):
             )
         return Client(cluster), cluster
     addr = str(scheduler)
+    host_port = addr.split("://", 1)[-1]
+    host, _, port = host_port.rpartition(":")
+    if not host or not port.isdigit():
+        raise UsageError(
+            f"--scheduler {addr!r}: expected a Dask scheduler address tcp://HOST:PORT (or "
+            "HOST:PORT), or 'synchronous'"
+        )
     _probe_scheduler(addr)
     # Client's timeout covers the TCP connect but not the handshake: a listener that never
     # answers (not a Dask scheduler) would hang forever. Connect in a daemon thread and

@@ -99,6 +99,13 @@ def _one_error_line(capsys, rc, expected_rc):
         (["plan", "weekly", "--mission-days", "nan"], "mission_days"),
         (["plan", "sweep", "--rho", "-100"], "--rho"),
         (["plan", "sweep", "--requirement-arcmin", "0"], "--requirement-arcmin"),
+        (
+            ["plan", "weekly", "--strategy", "sinusoidal", "--amplitude-deg", "12"],
+            "--amplitude-deg 12: strategy 'sinusoidal': amplitude_deg=12.0 exceeds 10",
+        ),
+        (["plan", "weekly", "--strategy", "sinusoidal", "--periods", "0.5"], "--periods 0.5"),
+        (["plan", "sweep", "--amplitude-deg", "0,-1"], "amplitude_deg=-1.0; expected >= 0"),
+        (["plan", "sweep", "--scheduler", "foo"], "--scheduler 'foo': expected a Dask scheduler"),
         (["--max-memory-gb", "-2", "simulate"], "--max-memory-gb"),
     ],
 )

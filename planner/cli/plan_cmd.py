@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError
+from catalog.errors import InputError, UsageError
 
 plan_app = typer.Typer(
     help="Plan the survey: weekly calibrator availability.", no_args_is_help=True
@@ -33,13 +33,34 @@ def _strategy_from_options(strategy, amplitude_deg, periods, phase_deg, force):
     if force:
         params["force"] = True
     try:
-        return scanning.load_strategy(strategy, **params)
-    except InputError as exc:
-        # --force is a switch for strategies that have it; ignored by the others.
-        if force and "unknown parameter(s) force;" in str(exc):
-            params.pop("force")
+        try:
             return scanning.load_strategy(strategy, **params)
-        raise
+        except InputError as exc:
+            # --force is a switch for strategies that have it; ignored by the others.
+            if force and "unknown parameter(s) force;" in str(exc):
+                params.pop("force")
+                return scanning.load_strategy(strategy, **params)
+            raise
+    except InputError as exc:
+        raise option_error(exc, params) from None
+
+
+#: The strategy parameters set by options, and their options.
+_PARAM_OPTIONS = {
+    "amplitude_deg": "--amplitude-deg",
+    "periods": "--periods",
+    "phase_deg": "--phase-deg",
+}
+
+
+def option_error(exc: InputError, params: dict) -> InputError:
+    """A strategy's refusal of a value given as an option is a usage error naming the
+    option; any other (a strategy file's own value) stays an input error."""
+    msg = str(exc)
+    for key, opt in _PARAM_OPTIONS.items():
+        if key in params and f"{key}=" in msg:
+            return UsageError(f"{opt} {params[key]:g}: {msg}")
+    return exc
 
 
 @plan_app.command("weekly")

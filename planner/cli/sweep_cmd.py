@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError, Interrupted
+from catalog.errors import InputError, Interrupted, UsageError
 
 
 class SweepInterrupted(Interrupted):
@@ -113,8 +113,12 @@ def add_sweep(plan_app: typer.Typer) -> None:
         # the grid's size before it is built (millions of strategies take minutes)
         n_grid = len(set(grid[0])) * len(set(grid[1])) * len({round(p % 360.0, 9) for p in grid[2]})
         check_sweep(n_grid, len(rhos), len(reqs), mission_days)
-        # Build (and so validate, e.g. A > 10 deg) every strategy before any heavy work.
-        strategies = sinusoidal_grid(*grid, force=force)
+        # Build (and so validate, e.g. A > 10 deg) every strategy before any heavy work;
+        # a value the strategy refuses came from an option: a usage error
+        try:
+            strategies = sinusoidal_grid(*grid, force=force)
+        except InputError as exc:
+            raise UsageError(str(exc)) from None
         # Each worker plans one strategy at a time: the rings of the longest-sampled one.
         ring_hours = min(float(getattr(st, "ring_hours", 1.0)) for st in strategies)
         check_plan(mission_days, ring_hours, 0, what="plan sweep")
