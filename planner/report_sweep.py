@@ -21,6 +21,7 @@ from planner.report_html import (
     _png,  # noqa: F401 - the other reports' writer, kept importable from here
     _table,
 )
+from planner.sweep_tables import distinct_strategies
 
 
 # --------------------------------------------------------------------------------------
@@ -168,31 +169,6 @@ def _fig_curves(
         ylabel="expected usable calibrators (log scale)",
         hline=1.0,
     )
-
-
-def distinct_strategies(sl: pd.DataFrame) -> pd.DataFrame:
-    """Rows of one (rho, requirement) slice with identical A = 0 strategies kept once.
-
-    A sinusoidal strategy of amplitude 0 is the ecliptic whatever its n and phi (the sweep
-    computes it once and gives every grid point the same numbers); listing each copy would
-    fill a ranking with one strategy.  A = 0 rows whose statistics differ are all kept.
-
-    Examples
-    --------
-    >>> df = pd.DataFrame({"amplitude_deg": [0.0, 0.0, 5.0], "periods": [1.0, 2.0, 1.0],
-    ...                    "weekly_min": [2.0, 2.0, 3.0]})
-    >>> distinct_strategies(df)["periods"].tolist()
-    [1.0, 1.0]
-    """
-    if "amplitude_deg" not in sl:
-        return sl
-    zero = np.isclose(pd.to_numeric(sl["amplitude_deg"], errors="coerce").to_numpy(float), 0.0)
-    stats = [c for c in ("total", "weekly_min", "weekly_max", "weekly_mean") if c in sl]
-    if zero.sum() <= 1 or not stats:
-        return sl
-    dup = sl[zero].duplicated(subset=stats, keep="first")
-    drop = sl[zero].index[dup.to_numpy()]
-    return sl.drop(index=drop)
 
 
 def _strategy_label(row) -> str:

@@ -172,10 +172,36 @@ def _strategy_record(row: pd.Series, param_cols: list[str]) -> dict:
     return rec
 
 
+def distinct_strategies(sl: pd.DataFrame) -> pd.DataFrame:
+    """Rows of one (rho, requirement) slice with identical A = 0 strategies kept once.
+
+    A sinusoidal strategy of amplitude 0 is the ecliptic whatever its n and phi (the sweep
+    computes it once and gives every grid point the same numbers); listing each copy would
+    fill a ranking with one strategy.  A = 0 rows whose statistics differ are all kept.
+
+    Examples
+    --------
+    >>> df = pd.DataFrame({"amplitude_deg": [0.0, 0.0, 5.0], "periods": [1.0, 2.0, 1.0],
+    ...                    "weekly_min": [2.0, 2.0, 3.0]})
+    >>> distinct_strategies(df)["periods"].tolist()
+    [1.0, 1.0]
+    """
+    if "amplitude_deg" not in sl:
+        return sl
+    zero = np.isclose(pd.to_numeric(sl["amplitude_deg"], errors="coerce").to_numpy(float), 0.0)
+    stats = [c for c in ("total", "weekly_min", "weekly_max", "weekly_mean") if c in sl]
+    if zero.sum() <= 1 or not stats:
+        return sl
+    dup = sl[zero].duplicated(subset=stats, keep="first")
+    drop = sl[zero].index[dup.to_numpy()]
+    return sl.drop(index=drop)
+
+
 def aggregate(table: pd.DataFrame) -> list[dict]:
     """Per (rho, requirement): min / max / mean over strategies of weekly_min and weekly_mean.
 
     Best / worst strategy: highest / lowest weekly minimum (ties broken by weekly mean).
+    Identical A = 0 strategies count once (:func:`distinct_strategies`).
     """
     param_cols = [
         c
@@ -184,6 +210,7 @@ def aggregate(table: pd.DataFrame) -> list[dict]:
     ]
     out = []
     for (rho, req), sub in table.groupby(["rho_deg", "requirement_arcmin"], sort=True):
+        sub = distinct_strategies(sub)
         ranked = sub.sort_values(["weekly_min", "weekly_mean"], ascending=False)
         out.append(
             {

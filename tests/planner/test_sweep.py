@@ -197,6 +197,24 @@ def test_json_aggregate_vs_pandas_groupby(tmp_path):
     assert res.summary["by_rho_requirement"] == ents
 
 
+def test_aggregate_counts_the_ecliptic_of_many_a0_grid_points_once(tmp_path):
+    # A = 0 at 2 periods x 3 phases is one strategy (the ecliptic) under six labels
+    strategies = sweep.sinusoidal_grid([0.0, 5.0], [1.0, 2.0], [0.0, 90.0, 180.0])
+    run(tmp_path, strategies=strategies)
+    table = pd.read_parquet(tmp_path / "out" / "sweep.parquet")
+    doc = json.loads((tmp_path / "out" / "sweep.json").read_text())
+    for e in doc["by_rho_requirement"]:
+        sl = table[
+            (table.rho_deg == e["rho_deg"]) & (table.requirement_arcmin == e["requirement_arcmin"])
+        ]
+        a0 = sl[sl.amplitude_deg == 0.0]
+        assert len(a0) == 6 and a0["weekly_min"].nunique() == 1  # the same numbers
+        distinct = pd.concat([a0.iloc[:1], sl[sl.amplitude_deg != 0.0]])
+        assert e["n_strategies"] == len(distinct) == 7
+        assert e["weekly_min"]["mean"] == pytest.approx(distinct["weekly_min"].mean())
+        assert e["weekly_mean"]["mean"] == pytest.approx(distinct["weekly_mean"].mean())
+
+
 def test_resume_skips_finished_parts(tmp_path, monkeypatch):
     calls = tmp_path / "calls"
     calls.mkdir()
