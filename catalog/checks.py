@@ -156,12 +156,56 @@ def _numbers(col: pd.Series, where: str, name: str, expected: str) -> np.ndarray
     return v
 
 
+#: Largest disagreement (deg) between a catalogue's ecliptic or galactic columns and the
+#: ones its position gives: 1 arcsec (the builder's own agree to ~1e-10 deg).
+COORDINATE_TOLERANCE_DEG = 1.0 / 3600.0
+
+
+def _check_derived_coordinates(df: pd.DataFrame, where: str) -> None:
+    """``elon/elat`` and ``glon/glat`` columns, when present, must be those of ``ra/dec``
+    (the planner uses them as given: a column left stale by an edit would move sources)."""
+    pairs = [(lo, la, f) for lo, la, f in (("elon_deg", "elat_deg", "ecl"), ("glon_deg", "glat_deg", "gal"))
+             if lo in df.columns and la in df.columns]  # fmt: skip
+    if not pairs or not {"ra_deg", "dec_deg"} <= set(df.columns) or len(df) == 0:
+        return
+    import astropy.units as u
+    from astropy.coordinates import FK5, BarycentricTrueEcliptic, SkyCoord
+
+    c = SkyCoord(
+        ra=pd.to_numeric(df["ra_deg"], errors="coerce").to_numpy(float) * u.deg,
+        dec=pd.to_numeric(df["dec_deg"], errors="coerce").to_numpy(float) * u.deg,
+        frame=FK5(equinox="J2000"),
+    )
+    for lon_c, lat_c, frame in pairs:
+        if frame == "ecl":
+            t = c.transform_to(BarycentricTrueEcliptic(equinox="J2000"))
+            lon, lat, name = t.lon.deg, t.lat.deg, "ecliptic (BarycentricTrueEcliptic, J2000)"
+        else:
+            lon, lat, name = c.galactic.l.deg, c.galactic.b.deg, "galactic"
+        got_lon = pd.to_numeric(df[lon_c], errors="coerce").to_numpy(float)
+        got_lat = pd.to_numeric(df[lat_c], errors="coerce").to_numpy(float)
+        dlon = np.abs((got_lon - lon + 180.0) % 360.0 - 180.0) * np.cos(np.radians(lat))
+        off = np.hypot(dlon, got_lat - lat)
+        bad = ~(off <= COORDINATE_TOLERANCE_DEG)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            n = int(bad.sum())
+            more = f" ({n - 1} more row(s) like it)" if n > 1 else ""
+            raise InputError(
+                f"{where}: row {i + 1}, columns {lon_c}/{lat_c}: {got_lon[i]:.6g}/"
+                f"{got_lat[i]:.6g} deg are {off[i] * 3600:.3g} arcsec from the {name} "
+                f"coordinates of its ra_deg/dec_deg ({lon[i]:.6g}/{lat[i]:.6g}); expected the "
+                f"same position (remove {lon_c}/{lat_c} to have them computed){more}"
+            )
+
+
 def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
     """Check a calibrator table's values; raise naming the first bad row (1-based) and column.
 
     Checked: ``class`` is galactic or extragalactic; names are unique; ``ra_deg`` in
     [0, 360], ``dec_deg`` in [-90, 90] (likewise the ecliptic and galactic coordinates
-    when present); fluxes ``s*_jy`` are numbers not beyond :data:`MAX_FLUX_JY` (a flux
+    when present, and those must be the coordinates of ``ra/dec``, within
+    :data:`COORDINATE_TOLERANCE_DEG`); fluxes ``s*_jy`` are numbers not beyond :data:`MAX_FLUX_JY` (a flux
     <= 0 marks a source without flux); errors ``e_*`` are numbers, not negative. Missing
     values (empty, NaN) are left to the callers' own rules.
 
@@ -198,6 +242,7 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         bad = ~np.isfinite(v) | (v < lo) | (v > hi)
         if bad.any():
             raise _row_error(where, df, bad, col, f"a finite angle in [{lo:g}, {hi:g}] deg")
+    _check_derived_coordinates(df, where)
     for col in df.columns:
         c = str(col)
         is_flux = c.startswith("s") and c.endswith("_jy") and c[1:-3].isdigit()

@@ -217,6 +217,25 @@ def test_class_spelling_and_text_fluxes_are_read_as_the_clean_catalogue(tmp_path
     assert sum(r["n_galactic"] for r in got["rows"]) > 0
 
 
+def test_stale_ecliptic_columns_are_refused_naming_the_row(tmp_path, capsys, fake_model):
+    # the planner uses elon/elat as given: an edited ra_deg with the old elon_deg would
+    # plan the source where it is not
+    from planner.crossings import source_coordinates
+
+    df = _catalog()
+    good = df.join(source_coordinates(df))
+    f = tmp_path / "good.parquet"
+    good.to_parquet(f)
+    assert main(["plan", "weekly", "--catalog", str(f), "--out", str(tmp_path / "a")]) == 0
+    stale = good.copy()
+    stale.loc[5, "ra_deg"] = (stale.loc[5, "ra_deg"] + 90.0) % 360.0
+    f = tmp_path / "stale.parquet"
+    stale.to_parquet(f)
+    rc = main(["plan", "weekly", "--catalog", str(f), "--out", str(tmp_path / "b")])
+    line = _one_error_line(capsys, rc, EXIT_INPUT)
+    assert "stale.parquet: row 6, columns elon_deg/elat_deg" in line and "arcsec from the" in line
+
+
 def test_negative_error_in_a_psc_table(tmp_path, capsys):
     psc = tmp_path / "psc.csv"
     rows = [
