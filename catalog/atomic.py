@@ -68,6 +68,31 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return p
 
 
+def check_out_dir(path: str | os.PathLike) -> None:
+    """Fail before a (possibly long) run when ``path`` cannot be an output folder.
+
+    Nothing is created here (a failed run must not leave an empty folder behind): an
+    existing folder must be writable; for a new one, its nearest existing ancestor must be
+    a writable folder.
+
+    Raises
+    ------
+    OutputError
+        Naming the folder and, for a new one, the ancestor that is a file or not writable.
+    """
+    p = Path(path)
+    if p.exists():
+        ensure_writable_dir(p)
+        return
+    anc = p.absolute().parent
+    while not anc.exists():
+        anc = anc.parent
+    if not anc.is_dir():
+        raise OutputError(f"output folder {p}: cannot be created ({anc} is not a folder)")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputError(f"output folder {p}: cannot be created ({anc} is not writable)")
+
+
 def _missing_ancestors(p: Path) -> list[Path]:
     out = []
     q = p.absolute()
@@ -193,6 +218,7 @@ class OutputSet:
 
     # -- lock -----------------------------------------------------------------------
     def _acquire(self) -> None:
+        check_out_dir(self.out)  # (a file in the way is named as such, before any mkdir)
         created = _missing_ancestors(self.out.parent)
         try:
             self.out.parent.mkdir(parents=True, exist_ok=True)

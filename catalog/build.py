@@ -107,26 +107,9 @@ def add_coordinates(df: pd.DataFrame) -> pd.DataFrame:
 
 
 def _precheck_out_dir(out_dir) -> None:
-    """Fail before the (possibly long) build when ``out_dir`` cannot be written.
+    from catalog.atomic import check_out_dir
 
-    Nothing is created here (a failed build must not leave an empty folder behind): an
-    existing folder must be writable; for a new one, its nearest existing ancestor must be
-    a writable folder.
-    """
-    from catalog.atomic import ensure_writable_dir
-    from catalog.errors import OutputError
-
-    p = Path(out_dir)
-    if p.exists():
-        ensure_writable_dir(p)
-        return
-    anc = p.absolute().parent
-    while not anc.exists():
-        anc = anc.parent
-    if not anc.is_dir():
-        raise OutputError(f"output folder {p}: cannot be created ({anc} is not a folder)")
-    if not os.access(anc, os.W_OK | os.X_OK):
-        raise OutputError(f"output folder {p}: cannot be created ({anc} is not writable)")
+    check_out_dir(out_dir)
 
 
 def _resolve_inputs(sky, psc, pscz, seed, n_rows=None):

@@ -139,8 +139,12 @@ def _build_default_catalog(seed: int, n_rows: int | None, progress_cb):
 
 def _load_catalog_file(path):
     from planner.availability import load_catalog
+    from planner.crossings import REQUIRED_COLUMNS, require_columns
 
     df = load_catalog(path)
+    # the count tables need every channel's flux and the class: refused naming the file
+    cols = (*REQUIRED_COLUMNS, "s353_jy", "s545_jy", "s857_jy")
+    require_columns(df, tuple(dict.fromkeys(cols)), where=str(path))
     prov = dict(df.attrs.get("provenance") or {})
     return df, prov.get("n_rows"), prov, _sed_label(prov)
 

@@ -105,7 +105,10 @@ def anti_sun_lon_deg(date) -> float:
     from astropy.time import Time
 
     try:
-        t = date if isinstance(date, Time) else Time(date)
+        with warnings.catch_warnings():
+            # a far-future date: ERFA's "dubious year" (leap seconds unknown), harmless here
+            warnings.simplefilter("ignore")
+            t = date if isinstance(date, Time) else Time(date)
     except (ValueError, TypeError):
         # astropy's message lists every format it tried, over many lines: one line here
         raise InputError(
@@ -649,6 +652,10 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
             raise
         raise InputError(f"{where}: {exc}") from None
     name = str(data.get("name", "") or "")
+    if not name and not where.startswith(str(PRESET_DIR)):
+        # a user's file without a name is labelled by the file (its outputs must not land
+        # in the preset's folder, reports/ecliptic, and replace the baseline's)
+        name = Path(where).stem
     if name and name != cls.name:
         obj.name = name  # the user's name labels outputs; to_dict records the class
     return obj

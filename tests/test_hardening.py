@@ -68,7 +68,10 @@ def _snapshot(folder):
 
 
 def _one_error_line(capsys, rc, expected_rc):
-    err = capsys.readouterr().err
+    return _one_error_line_of(capsys.readouterr().err, rc, expected_rc)
+
+
+def _one_error_line_of(err, rc, expected_rc):
     assert rc == expected_rc, err
     assert "Traceback" not in err
     # one error line (a command may have said what it starts, e.g. "simulating ...")
@@ -234,6 +237,23 @@ def test_stale_ecliptic_columns_are_refused_naming_the_row(tmp_path, capsys, fak
     rc = main(["plan", "weekly", "--catalog", str(f), "--out", str(tmp_path / "b")])
     line = _one_error_line(capsys, rc, EXIT_INPUT)
     assert "stale.parquet: row 6, columns elon_deg/elat_deg" in line and "arcsec from the" in line
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["catalog", "build", "--sky", "synthetic"], ["run"], ["reproduce"], ["simulate"]],
+    ids=lambda a: a[0],
+)
+def test_an_out_below_a_file_is_named_before_any_work(tmp_path, capsys, monkeypatch, argv):
+    monkeypatch.setenv("POINTCAL_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "afile").write_text("not a folder")
+    out = tmp_path / "afile" / "sub"
+    rc = main([*argv, "--out", str(out)])
+    err = capsys.readouterr().err
+    line = _one_error_line_of(err, rc, EXIT_OUTPUT)
+    assert f"output folder {out}: cannot be created ({tmp_path / 'afile'} is not a folder)" in line
+    assert "building the usability model" not in err and "simulating" not in err
+    assert not (tmp_path / "cache").exists()  # nothing simulated or cached first
 
 
 def test_negative_error_in_a_psc_table(tmp_path, capsys):

@@ -51,8 +51,11 @@ def reproduce(
     check_number(realisations, "--realisations", lo=1, integer=True)
     check_number(workers, "--workers", lo=1, integer=True)
     check_number(n_rows, "--n-rows", lo=1, integer=True)
+    from catalog.atomic import check_out_dir
+
     # No folder is created before the run: the output set creates it with the files, and a
-    # failed run leaves none behind.
+    # failed run leaves none behind; but one that cannot be written is refused first.
+    check_out_dir(out)
     with progress_bar(not json_out) as bar:
         rep = run_reproduction(
             catalog=catalog,

@@ -39,13 +39,15 @@ def register(root: typer.Typer) -> None:
         ),
     ) -> None:
         """The main job: catalogue, usability model, ecliptic plan at rho = 0, report."""
-        from catalog.atomic import output_set
+        from catalog.atomic import check_out_dir, output_set
         from planner import usability
         from planner.cli._common import announce_model_build, err_console, out_console, print_json
         from planner.cli._common import progress as progress_bar
         from planner.instrument import Instrument
         from planner.run import headline_lines, run_main
 
+        check_out_dir(out)  # before announcing a simulation the run could not save
+        check_out_dir(catalog_dir)
         announce_model_build(
             Instrument.load(instrument), usability.quick_settings() if quick else None
         )

@@ -220,6 +220,14 @@ def test_python_strategy_from_file(tmp_path):
     np.testing.assert_allclose(load_strategy(toml).spin_axis([0.0]), [[0.0, 0.0, 1.0]], atol=1e-15)
 
 
+def test_a_toml_without_a_name_is_labelled_by_its_file(tmp_path):
+    f = tmp_path / "slow_drift.toml"
+    f.write_text('class = "ecliptic"\n[params]\nrate_deg_per_day = 0.9\n')
+    s = load_strategy(f)
+    assert s.name == "slow_drift" and s.to_dict()["class"] == "ecliptic"
+    assert load_strategy("ecliptic").name == "ecliptic"  # the preset keeps its own
+
+
 def test_toml_python_path_is_found_beside_the_toml(tmp_path, monkeypatch):
     sub = tmp_path / "strat"
     sub.mkdir()
