@@ -141,6 +141,7 @@ def _synthetic_inputs(seed, n_rows, warning):
         "psc_rows": len(psc_df),
         "pscz_rows": len(pscz_df),
         "seed": seed,
+        "sky_generated": True,
     }
     return psc_df, pscz_df, prov
 
@@ -321,6 +322,13 @@ def build_catalog(
         synthetic_n_rows=(
             int(n_rows) if n_rows is not None and prov_in.get("sky") == "synthetic" else None
         ),
+        # the seed the synthetic sky was generated with in this build (None: read from a
+        # file, whose own provenance says how it was made)
+        synthetic_seed=(
+            int(seed)
+            if prov_in.get("sky") == "synthetic" and prov_in.get("sky_generated", True)
+            else None
+        ),
     )
     timings["inputs"] = time.perf_counter() - t0
 
@@ -372,8 +380,9 @@ def build_catalog(
         df[f"snr_{f}"] = df[f"s{f}_jy"].to_numpy(float) / HFI_RING_NOISE_JY[f]
     timings["sed"] = time.perf_counter() - t0
 
-    # The synthetic sky says how close it comes to the published statistics it stands for.
-    if provenance["sky"] == "synthetic":
+    # The synthetic sky says how close it comes to the published statistics it stands for
+    # (the sky generated here: a file labelled synthetic may be a selection or a part of it).
+    if provenance["sky"] == "synthetic" and provenance.get("sky_generated", True):
         provenance["synthetic_calibration"] = _synthetic_calibration(df)
 
     order = [c for c in SCHEMA_HEAD if c in df.columns]

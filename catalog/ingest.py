@@ -167,6 +167,7 @@ def resolve_inputs(
     if sky not in ("auto", "iras", "synthetic"):
         raise InputError(f"--sky: {sky!r} is not a sky (expected auto, iras or synthetic)")
     warning = None
+    generated = False  # the synthetic sky made here (not a file labelled synthetic)
     psc_df = load_psc(psc) if psc is not None else None
     pscz_df = load_pscz(pscz) if pscz is not None else None
     if psc_df is not None and pscz_df is None and sky == "synthetic":
@@ -182,7 +183,7 @@ def resolve_inputs(
     elif sky == "synthetic":
         if psc_df is None:
             syn_psc, syn_pscz = _synthetic(seed)
-            psc_df = syn_psc
+            psc_df, generated = syn_psc, True
             if pscz_df is None:
                 pscz_df = syn_pscz
     else:  # auto
@@ -198,7 +199,7 @@ def resolve_inputs(
                     pscz_df = download_pscz(timeout_s=auto_s)
             except ServiceError as exc:
                 syn_psc, syn_pscz = _synthetic(seed)
-                psc_df = syn_psc
+                psc_df, generated = syn_psc, True
                 if pscz_df is None:
                     pscz_df = syn_pscz
                 warning = (
@@ -218,6 +219,8 @@ def resolve_inputs(
         "psc_rows": len(psc_df),
         "pscz_rows": len(pscz_df),
     }
-    if sky_used == "synthetic":
+    if generated:
+        # the seed that made the sky; a file labelled synthetic carries its own provenance
         provenance["seed"] = seed
+    provenance["sky_generated"] = generated
     return psc_df, pscz_df, provenance

@@ -292,3 +292,16 @@ def test_counts_use_the_2003_sed_model_explicitly(monkeypatch):
     monkeypatch.setattr(flux, "predict_fluxes", fake)
     predict_paper_fluxes(pd.DataFrame({"x": [1]}))
     assert seen == {"n_mc": 0, "sed_model": SED_MODEL} and SED_MODEL == "paper"
+
+
+def test_a_file_labelled_synthetic_gets_no_calibration(tmp_path):
+    # a rebuild from a synthetic build's own selected calibrators: a selection, not a sky
+    first = build_catalog(sky="synthetic", n_rows=3000, out_dir=tmp_path / "a", n_mc=1)
+    assert first.provenance["synthetic_seed"] == 2003 and first.provenance["sky_generated"]
+    again = build_catalog(
+        psc=tmp_path / "a" / "calibrators.csv", pscz=tmp_path / "a" / "calibrators.csv",
+        out_dir=None, n_mc=1,
+    )  # fmt: skip
+    assert again.provenance["sky"] == "synthetic"  # the label survives
+    assert "synthetic_calibration" not in again.provenance
+    assert again.provenance["synthetic_seed"] is None and not again.provenance["sky_generated"]
