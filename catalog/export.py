@@ -417,6 +417,11 @@ def read_catalog(path: str | os.PathLike) -> pd.DataFrame:
     >>> cat = read_catalog("catalogs/calibrators.parquet")  # doctest: +SKIP
     """
     p = Path(path)
+    if p.is_dir():
+        raise InputError(
+            f"{p}: is a folder; expected a catalogue file written by 'pointcal catalog build' "
+            f"(e.g. {p / 'calibrators.parquet'})"
+        )
     if not p.is_file():
         raise InputError(
             f"{p}: no such file; expected a catalogue written by 'pointcal catalog build'"

@@ -256,6 +256,27 @@ def test_an_out_below_a_file_is_named_before_any_work(tmp_path, capsys, monkeypa
     assert not (tmp_path / "cache").exists()  # nothing simulated or cached first
 
 
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["--folds", "3"], "--folds 3: the cross-validation folds apply to --sed calibrated"),
+        (["--sed", "calibrated", "--folds", "1"], "--folds: got 1"),
+    ],
+)
+def test_validate_folds_are_checked(tmp_path, capsys, argv, needle):
+    rc = main(["catalog", "validate", *argv, "--plot-dir", str(tmp_path / "p")])
+    assert needle in _one_error_line(capsys, rc, EXIT_USAGE)
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize("command", ["counts", "controls"])
+def test_a_folder_given_as_a_catalogue_is_named_as_a_folder(tmp_path, capsys, command):
+    (tmp_path / "cats").mkdir()
+    rc = main(["catalog", command, str(tmp_path / "cats")])
+    line = _one_error_line(capsys, rc, EXIT_INPUT)
+    assert f"{tmp_path / 'cats'}: is a folder; expected a catalogue" in line
+
+
 def test_negative_error_in_a_psc_table(tmp_path, capsys):
     psc = tmp_path / "psc.csv"
     rows = [

@@ -162,6 +162,15 @@ def _read_any(path: Path):
     from catalog.errors import InputError
     from catalog.export import read_catalog, read_provenance
 
+    if path.is_dir():
+        if (path / "ReadMe").is_file():  # a CDS folder (ReadMe + data file)
+            from catalog.ingest import load_psc
+
+            return load_psc(path)
+        raise InputError(
+            f"{path}: is a folder; expected a catalogue or a PSC file (e.g. "
+            f"{path / 'psc_flagged.parquet'}), or a CDS folder with a ReadMe"
+        )
     if not path.is_file():
         raise InputError(f"{path}: no such file; expected a catalogue or a PSC file")
     try:

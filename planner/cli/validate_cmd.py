@@ -31,7 +31,9 @@ def add_validate(catalog_app: typer.Typer) -> None:
             "on held-out galaxies (DustPedia cross-validated, H-ATLAS independent), side "
             "by side with the 2003 model.",
         ),
-        folds: int = typer.Option(5, "--folds", help="Folds of the cross-validation."),
+        folds: int = typer.Option(
+            None, "--folds", help="Folds of the cross-validation (--sed calibrated; default 5)."
+        ),
         processes: int | None = typer.Option(
             None,
             "--processes",
@@ -50,9 +52,17 @@ def add_validate(catalog_app: typer.Typer) -> None:
         json_out: bool = typer.Option(False, "--json", help="Print JSON only on stdout."),
     ) -> None:
         """Predicted / measured 857/545/353 GHz (DustPedia) and 350 um (H-ATLAS) fluxes."""
+        from catalog.errors import UsageError
         from catalog.validate import run_validation
-        from planner.cli._common import print_json, progress
+        from planner.cli._common import check_number, print_json, progress
 
+        if folds is not None and sed != "calibrated":
+            raise UsageError(
+                f"--folds {folds}: the cross-validation folds apply to --sed calibrated only; "
+                "expected --sed calibrated, or no --folds"
+            )
+        check_number(folds, "--folds", lo=2, integer=True)
+        folds = 5 if folds is None else folds
         with progress(enabled=True) as bar:  # stderr only: --json output stays clean
             task = bar.add_task("validation", total=3)
 
