@@ -230,8 +230,8 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
             raise InputError(
                 f"--resume: the part files in {parts_dir} were computed with other inputs "
                 f"(differs: {', '.join(diff) or 'manifest missing'}); expected the same "
-                "catalogue, instrument, model, --rho, --requirement-arcmin and "
-                "--mission-days, or run without --resume to start afresh"
+                "catalogue, instrument, model, --rho, --requirement-arcmin, "
+                "--mission-days and pointcal code, or run without --resume to start afresh"
             )
     atomic_write_text(manifest_path, json.dumps(fingerprint, indent=2))
     out = {}

@@ -262,7 +262,12 @@ def inputs_fingerprint(
     catalog, instrument, model, rho_deg_list, requirement_list, mission_days, start
 ) -> dict:
     """What a part file depends on besides its strategy (stored in parts/manifest.json)."""
+    from catalog.provenance import pointcal_version
+    from planner.crossings import CROSSINGS_VERSION
+
     return {
+        # the code that found the passages (another version may find other ones)
+        "crossings_code_version": f"pointcal {pointcal_version()}, crossings {CROSSINGS_VERSION}",
         "catalog": _catalog_fingerprint(catalog),
         "instrument": safe_call(instrument, "hash") or str(getattr(instrument, "name", "")),
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),

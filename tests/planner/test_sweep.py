@@ -296,6 +296,16 @@ def test_resume_refuses_a_model_of_other_code(tmp_path):
     assert doc["usability_code_version"] == RebuiltModel.code_version
 
 
+def test_resume_refuses_parts_of_other_crossing_code(tmp_path, monkeypatch):
+    # parts made before a change to the passages found (CROSSINGS_VERSION) are not reused
+    from planner import crossings
+
+    run(tmp_path, strategies=grid()[:2], report=False)
+    monkeypatch.setattr(crossings, "CROSSINGS_VERSION", crossings.CROSSINGS_VERSION + 1)
+    with pytest.raises(InputError, match="--resume.*other inputs.*crossings_code_version"):
+        run(tmp_path, resume=True, report=False)
+
+
 def test_without_resume_old_parts_are_replaced(tmp_path, monkeypatch):
     calls = tmp_path / "calls"
     calls.mkdir()
