@@ -115,12 +115,16 @@ def sniff_text_table(path: str | os.PathLike, sep: str = ",") -> None:
             )
 
 
+def _first_and_more(bad: np.ndarray) -> tuple[int, str]:
+    """The first bad row (0-based) and `` (N more row(s) like it)`` when there are more."""
+    n = int(bad.sum())
+    return int(np.flatnonzero(bad)[0]), (f" ({n - 1} more row(s) like it)" if n > 1 else "")
+
+
 def _row_error(where: str, df: pd.DataFrame, bad: np.ndarray, col: str, expected: str):
-    i = int(np.flatnonzero(bad)[0])
+    i, more = _first_and_more(bad)
     val = df[col].iloc[i]
     val = f"{float(val):g}" if isinstance(val, float | np.floating | np.integer) else repr(val)
-    n = int(bad.sum())
-    more = f" ({n - 1} more row(s) like it)" if n > 1 else ""
     return InputError(f"{where}: row {i + 1}, column {col}: {val}; expected {expected}{more}")
 
 
@@ -146,9 +150,7 @@ def _numbers(col: pd.Series, where: str, name: str, expected: str) -> np.ndarray
     text = col.astype(str).str.strip()
     bad = np.isnan(v) & ~col.isna().to_numpy() & ~text.str.lower().isin(_MISSING_TEXT).to_numpy()
     if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        n = int(bad.sum())
-        more = f" ({n - 1} more row(s) like it)" if n > 1 else ""
+        i, more = _first_and_more(bad)
         raise InputError(
             f"{where}: row {i + 1}, column {name}: {text.iloc[i]!r} is not a number; expected "
             f"{expected}, or empty for none{more}"
@@ -188,9 +190,7 @@ def _check_derived_coordinates(df: pd.DataFrame, where: str) -> None:
         off = np.hypot(dlon, got_lat - lat)
         bad = ~(off <= COORDINATE_TOLERANCE_DEG)
         if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            n = int(bad.sum())
-            more = f" ({n - 1} more row(s) like it)" if n > 1 else ""
+            i, more = _first_and_more(bad)
             raise InputError(
                 f"{where}: row {i + 1}, columns {lon_c}/{lat_c}: {got_lon[i]:.6g}/"
                 f"{got_lat[i]:.6g} deg are {off[i] * 3600:.3g} arcsec from the {name} "

@@ -608,38 +608,26 @@ def test_missing_columns_are_listed(tmp_path):
     assert "fnu_12" not in msg.split("missing required column(s)")[1].split("(expected")[0]
 
 
-def test_non_numeric_flux_names_row_and_column(tmp_path):
+@pytest.mark.parametrize(
+    "column, row, value, needle",
+    [
+        ("Fnu_60", 2, "abc", "bad.csv: row 3, column Fnu_60: 'abc' is not a number"),
+        ("Fnu_100", 2, -1.0,
+         "bad.csv: row 3, column Fnu_100: -1; expected a flux density in [0, 1e+07] Jy"),
+        ("NHCON", 4, "two", "bad.csv: row 5, column NHCON: 'two' is not a number"),
+    ],
+)  # fmt: skip
+def test_a_bad_cell_is_named_by_row_and_column(tmp_path, column, row, value, needle):
     def mutate(t):
-        t["Fnu_60"] = t["Fnu_60"].astype(object)
-        t.loc[2, "Fnu_60"] = "abc"
+        if column not in t:
+            t[column] = np.arange(len(t))
+        t[column] = t[column].astype(object)
+        t.loc[row, column] = value
         return t
 
     with pytest.raises(InputError) as e:
         load_psc(_csv(tmp_path, mutate))
-    msg = _one_line(e)
-    assert "bad.csv: row 3, column Fnu_60: 'abc' is not a number" in msg
-
-
-def test_negative_flux_states_the_rule_and_the_plain_value(tmp_path):
-    def mutate(t):
-        t.loc[2, "Fnu_100"] = -1.0
-        return t
-
-    with pytest.raises(InputError) as e:
-        load_psc(_csv(tmp_path, mutate))
-    msg = _one_line(e)
-    assert "bad.csv: row 3, column Fnu_100: -1; expected a flux density in [0, 1e+07] Jy" in msg
-
-
-def test_non_numeric_extra_column_names_row_and_column(tmp_path):
-    def mutate(t):
-        t["NHCON"] = np.arange(len(t)).astype(object)
-        t.loc[4, "NHCON"] = "two"
-        return t
-
-    with pytest.raises(InputError) as e:
-        load_psc(_csv(tmp_path, mutate))
-    assert "bad.csv: row 5, column NHCON: 'two' is not a number" in _one_line(e)
+    assert needle in _one_line(e)
 
 
 def test_empty_flux_cell(tmp_path):
