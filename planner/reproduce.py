@@ -139,12 +139,11 @@ def _build_default_catalog(seed: int, n_rows: int | None, progress_cb):
 
 def _load_catalog_file(path):
     from planner.availability import load_catalog
-    from planner.crossings import REQUIRED_COLUMNS, require_columns
+    from planner.crossings import require_columns
 
     df = load_catalog(path)
     # the count tables need every channel's flux and the class: refused naming the file
-    cols = (*REQUIRED_COLUMNS, "s353_jy", "s545_jy", "s857_jy")
-    require_columns(df, tuple(dict.fromkeys(cols)), where=str(path))
+    require_columns(df, ("class", "s353_jy", "s545_jy", "s857_jy"), where=str(path))
     prov = dict(df.attrs.get("provenance") or {})
     return df, prov.get("n_rows"), prov, _sed_label(prov)
 
@@ -156,7 +155,7 @@ def run_reproduction(
     seed: int = 2003,
     n_rows: int | None = None,
     settings=None,
-    instrument: str = "planck-hfi-857",
+    instrument: str = "planck-hfi-2003-nominal",
     workers: int | None = None,
     progress=None,
     cache: bool = True,
@@ -175,7 +174,9 @@ def run_reproduction(
     settings : planner.simulation.SimulationSettings, optional
         Simulation settings (default :func:`reproduction_settings`).
     instrument : str
-        Instrument preset (the study's tables are for the 857 GHz row).
+        Instrument preset or TOML of the two-ring simulation (default: the study's own
+        focal plane, the 2003 design of the 857 GHz row: pairs exactly aligned 1.5' apart,
+        FWHM 5'; ``"planck-hfi-857"`` is the row as flown).
     workers : int, optional
         Threads of the simulation (None: :func:`default_workers`).
     progress : None, callable(done, total) or rich.progress.Progress

@@ -25,6 +25,12 @@ def reproduce(
         200, "--realisations", help="Noise realisations of the two-ring simulation."
     ),
     seed: int = typer.Option(2003, "--seed", help="Seed of the simulation and the synthetic sky."),
+    instrument: str = typer.Option(
+        "planck-hfi-2003-nominal",
+        "--instrument",
+        help="Focal plane of the two-ring simulation (default: the study's, the 2003 design "
+        "of the 857 GHz row; planck-hfi-857 is the row as flown).",
+    ),
     workers: int | None = typer.Option(
         None,
         "--workers",
@@ -62,6 +68,7 @@ def reproduce(
             realisations=realisations,
             seed=seed,
             n_rows=n_rows,
+            instrument=instrument,
             workers=workers,
             progress=bar,
             cache=not no_cache,
