@@ -111,7 +111,8 @@ def weekly(
     no_report: bool = typer.Option(False, "--no-report", help="Skip report.html."),
     json_out: bool = typer.Option(False, "--json", help="Print summary.json on stdout only."),
 ) -> None:
-    """Weekly expected usable calibrators of one strategy (writes weekly.csv, crossings.parquet, summary.json, report.html)."""
+    """Weekly expected usable calibrators of one strategy (writes weekly.csv, crossings.parquet,
+    summary.json, provenance.json, report.html)."""
     from catalog.atomic import output_set
     from catalog.paths import safe_name
     from catalog.resources import check_plan
