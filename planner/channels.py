@@ -69,6 +69,31 @@ def flux_columns(instrument) -> tuple[str, ...]:
     return tuple(flux_column(f) for f in channels_ghz(instrument))
 
 
+def require_predicted_channels(instrument) -> None:
+    """Refuse an instrument whose channel the catalogue builder does not predict.
+
+    ``pointcal catalog build`` predicts 353, 545 and 857 GHz
+    (:data:`catalog.sensitivity.PLANCK_FREQS_GHZ`); a plan on another channel needs a
+    catalogue of the user's own with that flux column.
+
+    Raises
+    ------
+    InputError
+        Naming the instrument, its channel and the channels that are predicted.
+    """
+    from catalog.sensitivity import PLANCK_FREQS_GHZ
+
+    other = [f for f in channels_ghz(instrument) if int(round(f)) not in PLANCK_FREQS_GHZ]
+    if other:
+        raise InputError(
+            f"instrument {getattr(instrument, 'name', instrument)} plans on "
+            f"{', '.join(f'{f:g}' for f in other)} GHz, which the catalogue builder does not "
+            f"predict (it predicts {', '.join(map(str, PLANCK_FREQS_GHZ))} GHz); expected an "
+            "instrument of one of those channels, or a catalogue of your own with "
+            f"{', '.join(flux_column(f) for f in other)} (pointcal plan weekly --catalog FILE)"
+        )
+
+
 def channel_label(instrument) -> str:
     """Human label of the planned channel(s), e.g. ``"545 GHz"`` or ``"857+545 GHz"``.
 

@@ -150,6 +150,9 @@ def run_main(
     out = ensure_writable_dir(out_dir)
     cat_dir = ensure_writable_dir(catalog_dir)
     inst = Instrument.load(instrument)
+    from planner.channels import require_flux_columns, require_predicted_channels
+
+    require_predicted_channels(inst)  # before a build or a simulation that could not be used
     cat_path = cat_dir / "calibrators.parquet"
 
     # 1. catalogue ------------------------------------------------------------------------
@@ -178,6 +181,7 @@ def run_main(
         reason += ")"
         cat_path = built_path
     catalog = load_catalog(cat_path)
+    require_flux_columns(catalog, inst, str(cat_path))  # (before the model is simulated)
     cat_prov = dict(catalog.attrs.get("provenance") or {})
     if warning is None:
         warning = cat_prov.get("warning")

@@ -10,6 +10,7 @@ from __future__ import annotations
 import gzip
 import json
 import os
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -275,6 +276,24 @@ def test_a_folder_given_as_a_catalogue_is_named_as_a_folder(tmp_path, capsys, co
     rc = main(["catalog", command, str(tmp_path / "cats")])
     line = _one_error_line(capsys, rc, EXIT_INPUT)
     assert f"{tmp_path / 'cats'}: is a folder; expected a catalogue" in line
+
+
+def test_run_refuses_a_channel_no_catalogue_predicts_before_any_simulation(
+    tmp_path, capsys, monkeypatch
+):
+    monkeypatch.setenv("POINTCAL_CACHE_DIR", str(tmp_path / "cache"))
+    toml = tmp_path / "odd100.toml"
+    text = (Path(__file__).resolve().parents[1] / "planner" / "presets" / "instruments"
+            / "planck-hfi-857.toml").read_text()  # fmt: skip
+    toml.write_text(text.replace("freq_ghz = 857", "freq_ghz = 100").replace(
+        'name = "planck-hfi-857"', 'name = "odd-100"'))  # fmt: skip
+    rc = main(["run", "--instrument", str(toml), "--out", str(tmp_path / "r"),
+               "--catalog-dir", str(tmp_path / "c")])  # fmt: skip
+    err = capsys.readouterr().err
+    line = _one_error_line_of(err, rc, EXIT_INPUT)
+    assert "odd-100 plans on 100 GHz, which the catalogue builder does not predict" in line
+    assert "building the usability model" not in err
+    assert not (tmp_path / "cache").exists() and not (tmp_path / "r").exists()
 
 
 def test_negative_error_in_a_psc_table(tmp_path, capsys):

@@ -36,7 +36,9 @@ def _fmt(x, nd: int = 2) -> str:
 def requirements(
     json_out: bool = typer.Option(False, "--json", help="Print the JSON document on stdout."),
     plot: Path | None = typer.Option(
-        None, "--plot", help="Write the classic requirements figure to this .png, .pdf or .svg file."
+        None,
+        "--plot",
+        help="Write the classic requirements figure to this .png, .pdf or .svg file.",
     ),
     fsky: str = typer.Option("0.7,1.0", "--fsky", help="Sky fractions in (0, 1], comma list."),
     channels: str = typer.Option(

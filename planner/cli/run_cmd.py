@@ -41,6 +41,7 @@ def register(root: typer.Typer) -> None:
         """The main job: catalogue, usability model, ecliptic plan at rho = 0, report."""
         from catalog.atomic import check_out_dir, output_set
         from planner import usability
+        from planner.channels import require_predicted_channels
         from planner.cli._common import announce_model_build, err_console, out_console, print_json
         from planner.cli._common import progress as progress_bar
         from planner.instrument import Instrument
@@ -48,9 +49,9 @@ def register(root: typer.Typer) -> None:
 
         check_out_dir(out)  # before announcing a simulation the run could not save
         check_out_dir(catalog_dir)
-        announce_model_build(
-            Instrument.load(instrument), usability.quick_settings() if quick else None
-        )
+        inst = Instrument.load(instrument)
+        require_predicted_channels(inst)
+        announce_model_build(inst, usability.quick_settings() if quick else None)
         # The reports appear as one set; the catalogue folder is locked (the run reads back
         # the catalogue it builds, whose files are written as one set by the builder).
         with (
