@@ -129,10 +129,19 @@ def covering_settings(settings=None, *, rho_deg=None, requirement_arcmin=None):
         new = [lo - step * k for k in range(n_lo, 0, -1)] + list(ax)
         new += [hi + step * k for k in range(1, n_hi + 1)]
         new = [round(x, 9) for x in new]
+        # the widened grid keeps its step: its outer node may pass a limit the value does not
         if lo_limit is not None and new[0] <= lo_limit:
-            raise InputError(f"{name}: {v.min():g} cannot be simulated (must be > {lo_limit:g})")
+            raise InputError(
+                f"{name}: {v.min():g} needs a grid node at {new[0]:g}, which cannot be "
+                f"simulated (must be > {lo_limit:g}); expected {name} >= {lo_limit + step:g} "
+                "with this model's grid step"
+            )
         if hi_limit is not None and new[-1] >= hi_limit:
-            raise InputError(f"{name}: {v.max():g} cannot be simulated (must be < {hi_limit:g})")
+            raise InputError(
+                f"{name}: {v.max():g} needs a grid node at {new[-1]:g}, which cannot be "
+                f"simulated (must be < {hi_limit:g}); expected {name} <= {hi_limit - step:g} "
+                "with this model's grid step"
+            )
         return tuple(new)
 
     if rho_deg is not None:

@@ -100,6 +100,8 @@ def _one_error_line_of(err, rc, expected_rc):
         (["simulate", "--realisations", "0"], "--realisations"),
         (["plan", "weekly", "--seed", "-1"], "--seed"),
         (["plan", "weekly", "--rho", "120"], "--rho"),
+        (["plan", "weekly", "--rho", "90"], "--rho: got 90.0; expected a number in (-90, 90)"),
+        (["plan", "sweep", "--rho=-90"], "--rho: got -90.0; expected a number in (-90, 90)"),
         (["plan", "weekly", "--mission-days", "nan"], "mission_days"),
         (["plan", "sweep", "--rho", "-100"], "--rho"),
         (["plan", "sweep", "--requirement-arcmin", "0"], "--requirement-arcmin"),
@@ -276,6 +278,11 @@ def test_a_folder_given_as_a_catalogue_is_named_as_a_folder(tmp_path, capsys, co
     rc = main(["catalog", command, str(tmp_path / "cats")])
     line = _one_error_line(capsys, rc, EXIT_INPUT)
     assert f"{tmp_path / 'cats'}: is a folder; expected a catalogue" in line
+
+
+def test_instrument_show_roll_out_of_range_is_a_usage_error(capsys):
+    rc = main(["instrument", "show", "planck-hfi-857", "--rho", "90"])
+    assert "--rho: roll angle 90" in _one_error_line(capsys, rc, EXIT_USAGE)
 
 
 def test_run_refuses_a_channel_no_catalogue_predicts_before_any_simulation(

@@ -113,6 +113,7 @@ def check_list(
     increasing: bool = False,
     unique: bool = False,
     lo_open: bool = False,
+    hi_open: bool = False,
 ) -> list[float]:
     """Check a parsed list option: range ``[lo, hi]``, strictly increasing, unique.
 
@@ -122,7 +123,7 @@ def check_list(
         Naming ``name``, the offending value and what was expected.
     """
     for v in values:
-        check_number(v, name, lo=lo, hi=hi, lo_open=lo_open)
+        check_number(v, name, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open)
     if increasing:
         for a, b in zip(values, values[1:], strict=False):
             if not b > a:
@@ -138,9 +139,16 @@ def check_list(
 
 
 def check_number(
-    value, name: str, *, lo=None, hi=None, lo_open: bool = False, integer: bool = False
+    value,
+    name: str,
+    *,
+    lo=None,
+    hi=None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    integer: bool = False,
 ):
-    """Check one option value: finite, within ``[lo, hi]`` (``(lo, hi]`` if lo_open).
+    """Check one option value: finite, within ``[lo, hi]`` (an end excluded when open).
 
     Raises
     ------
@@ -154,11 +162,11 @@ def check_number(
         ("(" if lo_open else "[")
         + ("-inf" if lo is None else f"{lo:g}")
         + ", "
-        + ("inf)" if hi is None else f"{hi:g}]")
+        + ("inf)" if hi is None else f"{hi:g}" + (")" if hi_open else "]"))
     )
     bad = not np.isfinite(x)
     bad = bad or (lo is not None and (x <= lo if lo_open else x < lo))
-    bad = bad or (hi is not None and x > hi)
+    bad = bad or (hi is not None and (x >= hi if hi_open else x > hi))
     if bad:
         kind = "an integer" if integer else "a number"
         raise UsageError(f"{name}: got {value!r}; expected {kind} in {rng}")

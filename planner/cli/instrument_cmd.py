@@ -91,10 +91,16 @@ def show(
     json_out: bool = typer.Option(False, "--json", help="Print JSON only, on stdout."),
 ) -> None:
     """Show a focal plane: offsets from the FRP, FWHM, NS_sep, noise, extent versus roll."""
+    from catalog.errors import InputError, UsageError
     from planner.instrument import Instrument
     from planner.two_ring import check_rho_deg
 
-    rho_deg = check_rho_deg(parse_float_list(rho, "--rho"), "--rho")
+    try:
+        rho_deg = check_rho_deg(parse_float_list(rho, "--rho"), "--rho")
+    except UsageError:
+        raise
+    except InputError as exc:  # an option value out of range
+        raise UsageError(str(exc)) from None
     inst = Instrument.load(name_or_toml)
     doc = instrument_summary(inst, rho_deg)
     if json_out:
@@ -134,7 +140,7 @@ def _print_rich(doc: dict) -> None:
             f"{d['noise_jy']:g}",
         )
     out_console.print(t)
-    p = Table(title="Aligned pairs [a, b]")
+    p = Table(title="Aligned pairs \\[a, b]")  # (escaped: Rich markup)
     for col in ("a", "b", "du'", "dv'"):
         p.add_column(col, justify="right")
     for q in doc["pairs"]:

@@ -128,7 +128,7 @@ def weekly(
     from planner.instrument import Instrument
 
     check_seed(seed)
-    check_number(rho, "--rho", lo=-90, hi=90)
+    check_number(rho, "--rho", lo=-90, hi=90, lo_open=True, hi_open=True)
     check_number(mission_days, "--mission-days / mission_days", lo=0, lo_open=True)
     check_number(snr_min, "--snr-min", lo=0)
     check_number(requirement_arcmin, "--requirement-arcmin", lo=0, lo_open=True)

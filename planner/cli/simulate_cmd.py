@@ -96,7 +96,13 @@ def simulate(
             _common.parse_float_list(snr, "--snr"), "--snr", lo=0, lo_open=True, increasing=True
         )
     rhos = _common.check_list(
-        _common.parse_float_list(rho, "--rho"), "--rho", lo=-90, hi=90, increasing=True
+        _common.parse_float_list(rho, "--rho"),
+        "--rho",
+        lo=-90,
+        hi=90,
+        lo_open=True,
+        hi_open=True,
+        increasing=True,
     )
     for value, name in (
         (realisations, "--realisations"),

@@ -93,7 +93,9 @@ def add_sweep(plan_app: typer.Typer) -> None:
         check_number(workers, "--workers", lo=1, integer=True)
         check_number(mission_days, "--mission-days", lo=0, lo_open=True)
 
-        rhos = check_list(parse_float_list(rho, "--rho"), "--rho", lo=-90, hi=90)
+        rhos = check_list(
+            parse_float_list(rho, "--rho"), "--rho", lo=-90, hi=90, lo_open=True, hi_open=True
+        )
         reqs = check_list(
             parse_float_list(requirement_arcmin, "--requirement-arcmin"),
             "--requirement-arcmin",

@@ -483,3 +483,12 @@ def test_load_model_takes_an_instrument_name(model, inst, tmp_path):
     assert by_name.instrument_hash == inst.hash()
     with pytest.raises(InputError, match="planck-hfi-999"):
         usability.load_model("planck-hfi-999", f)
+
+
+def test_a_roll_whose_grid_node_would_reach_90_deg_is_refused_plainly():
+    from planner.simulation import SimulationSettings
+    from planner.usability import covering_settings
+
+    with pytest.raises(InputError, match=r"rho_deg: 89.9 needs a grid node at 90, which cannot"):
+        covering_settings(SimulationSettings(), rho_deg=[89.9])
+    assert covering_settings(SimulationSettings(), rho_deg=[89.5]).rho_deg[-1] == 89.5
