@@ -257,12 +257,21 @@ def render_sweep_report(
     )
 
     have_grid = {"amplitude_deg", "periods", "phase_deg"} <= set(sl.columns)
+    has_a0 = "amplitude_deg" in sl and bool(
+        np.isclose(pd.to_numeric(sl["amplitude_deg"], errors="coerce").to_numpy(float), 0.0).any()
+    )
     if have_grid:
         body.append("<h2>Heat maps over amplitude and phase</h2>")
+        a0_text = (
+            "the A = 0 row is the ecliptic baseline, the same strategy whatever n and phi "
+            "(computed once). "
+            if has_a0
+            else "(the grid has no A = 0: no ecliptic baseline). "
+        )
         body.append(
-            "<p>Each cell is one sinusoidal strategy (A, phi) at the given n; the A = 0 row is "
-            "the ecliptic baseline, the same strategy whatever n and phi (computed once). "
-            "One colour scale per quantity, from 0 to the largest value of the whole sweep, "
+            "<p>Each cell is one sinusoidal strategy (A, phi) at the given n; "
+            + a0_text
+            + "One colour scale per quantity, from 0 to the largest value of the whole sweep, "
             "shared by every n and every (rho, requirement): equal colours are equal "
             "numbers, and a 1 % difference between strategies looks like one. One block per "
             "(rho, requirement) pair of the sweep; the first is open.</p>"
@@ -351,8 +360,9 @@ def render_sweep_report(
                 "weekly curves",
                 f"Expected usable calibrators per week (total; log scale, so the weekly minima "
                 f"show), rho = {rho:g} deg, requirement {req:g}'. Blue, solid: the "
-                f"{len(cbest)} best; red, dashed: the {len(cworst)} worst; black: the ecliptic "
-                "baseline. Dotted: one per week.",
+                f"{len(cbest)} best; red, dashed: the {len(cworst)} worst"
+                + ("; black: the ecliptic baseline" if len(base) else "")
+                + ". Dotted: one per week.",
             )
         )
 

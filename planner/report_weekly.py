@@ -97,6 +97,8 @@ def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
     )
     total = gal + ext
     low = total < WEEKLY_REQUIREMENT
+    if "complete" in weekly:  # a partial week is not "a week below one" (as the headline)
+        low &= weekly["complete"].to_numpy(bool)
     if low.any():
         ax.plot(weeks[low], np.full(low.sum(), 0.08), "v", color="#b3261e", ms=6, zorder=6)
     ax.set_ylim(0, max(2.0, float(np.nanmax(total, initial=1.0)) * 1.6))
@@ -352,7 +354,11 @@ def _week_details(
         g = groups.get(week)
         n = 0 if g is None else len(g)
         total = float(w.get("total", 0.0))
-        flag = " &mdash; below one" if total < 1.0 else ""
+        partial = not bool(w.get("complete", True))
+        if partial:
+            flag = f" &mdash; a partial week ({float(w.get('days', 0.0)):.2f} days)"
+        else:
+            flag = " &mdash; below one" if total < 1.0 else ""
         summary = (
             f"<summary><b>{html.escape(_week_label(week, dates, end_dates))}</b>: "
             f"{total:.2f} expected usable from {n} calibrator passage{'s' if n != 1 else ''}"

@@ -240,6 +240,37 @@ def test_weekly_report_with_nothing_usable(tmp_path):
     assert '<div class="v">53</div><div class="k">weeks below one</div>' in text
 
 
+def test_a_partial_last_week_is_not_called_a_week_below_one(tmp_path):
+    from planner.availability import plan_weekly
+    from planner.instrument import Instrument
+    from tests.planner.test_sweep import AnalyticModel, small_real_catalog
+
+    # 7.1 days: one complete week and a 0.1-day stub with (nearly) nothing in it
+    res = plan_weekly(
+        small_real_catalog(n=400), "ecliptic", Instrument.load("planck-hfi-857"),
+        AnalyticModel(), mission_days=7.1,
+    )  # fmt: skip
+    assert list(res.weekly["complete"]) == [True, False] and res.weekly["total"].iloc[1] < 1
+    text = report.write_weekly_report(res, tmp_path / "r.html").read_text()
+    blocks = re.findall(r"<summary><b>(week \d+)[^<]*</b>([^<]*)</summary>", text)
+    stub = dict(blocks)["week 1"]
+    assert "a partial week (0.10 days)" in stub and "below one" not in stub
+
+
+def test_a_sweep_without_a0_does_not_claim_an_ecliptic_baseline(tmp_path):
+    table, weekly = fake_sweep()
+    text = report.write_sweep_report(table, {}, weekly, tmp_path / "a.html").read_text()
+    assert "the A = 0 row is the ecliptic baseline" in text
+    assert "black: the ecliptic baseline" in text
+    keep = table["amplitude_deg"] > 0
+    keys = set(table.loc[keep, "strategy_key"])
+    text = report.write_sweep_report(
+        table[keep], {}, weekly[weekly["strategy_key"].isin(keys)], tmp_path / "b.html"
+    ).read_text()
+    assert "ecliptic baseline (A = 0)" not in text and "black: the ecliptic" not in text
+    assert "the grid has no A = 0" in text
+
+
 def test_sweep_curves_best_worst_baseline_and_no_partial_week(tmp_path, monkeypatch):
     table, weekly = fake_sweep()
     weekly["complete"] = weekly["week"] < 52  # week 52 is a partial week
