@@ -80,7 +80,8 @@ def n_weeks_for(mission_days: float) -> int:
 
 def _week_table(n_weeks: int, mission_days: float) -> pd.DataFrame:
     start = np.arange(n_weeks) * WEEK_DAYS
-    days = np.minimum(WEEK_DAYS, float(mission_days) - start)
+    # (rounded: 7.1 - 7 is 0.1 days, not 0.09999999999999964)
+    days = np.round(np.minimum(WEEK_DAYS, float(mission_days) - start), 9)
     return pd.DataFrame(
         {
             "week": np.arange(n_weeks, dtype=np.int64),
@@ -457,7 +458,7 @@ def plan_weekly(
         raise InputError(
             f"galactic_spread: {galactic_spread!r}; expected one of {', '.join(GALACTIC_SPREAD_MODES)}"
         )
-    rho_deg = float(rho_deg)
+    rho_deg = float(rho_deg) + 0.0  # (-0 is 0: no "rho = -0 deg" label)
     if not np.isfinite(rho_deg) or abs(rho_deg) > 90:
         raise InputError(f"rho_deg: {rho_deg}; expected a roll angle in degrees, |rho| <= 90")
     if requirement_arcmin is not None:

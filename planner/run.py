@@ -183,8 +183,11 @@ def run_main(
     catalog = load_catalog(cat_path)
     require_flux_columns(catalog, inst, str(cat_path))  # (before the model is simulated)
     cat_prov = dict(catalog.attrs.get("provenance") or {})
-    if warning is None:
-        warning = cat_prov.get("warning")
+    if warning is None and cat_prov.get("warning"):
+        # the reused catalogue's own build fell back; this run downloaded nothing
+        warning = (
+            f"the reused catalogue {cat_path} was built without IRAS data: {cat_prov['warning']}"
+        )
 
     # 2. usability model ------------------------------------------------------------------
     from planner import usability as us

@@ -195,7 +195,7 @@ def _report_progress(progress, total: int):
 # the sweep
 # --------------------------------------------------------------------------------------
 def _checked_lists(rho_deg_list, requirement_list) -> tuple[list[float], list[float]]:
-    rhos = [float(r) for r in rho_deg_list]
+    rhos = [float(r) + 0.0 for r in rho_deg_list]  # (-0 is 0)
     reqs = [float(r) for r in requirement_list]
     if not rhos:
         raise InputError("--rho: no roll angle given; expected at least one value in deg")

@@ -208,6 +208,10 @@ def load_model(
         instrument = Instrument.load(instrument)
     if path is not None:
         model = UsabilityModel.load(path)
+        try:
+            check_compatible(model, instrument)
+        except InputError as exc:  # name the file the user gave
+            raise InputError(f"{path}: {exc}") from None
         model.check_range(rho_deg=rho_deg, requirement_arcmin=requirement_arcmin)
     else:
         settings = covering_settings(

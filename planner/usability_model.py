@@ -650,6 +650,11 @@ class UsabilityModel:
     def load(cls, path) -> UsabilityModel:
         """Read a model written by :meth:`save` (InputError naming the file if bad)."""
         path = Path(path)
+        if path.is_dir():
+            raise InputError(
+                f"{path}: is a folder; expected a usability model file (.npz, written by "
+                "'pointcal simulate' as usability.npz)"
+            )
         if not path.is_file():
             raise InputError(f"{path}: usability model file not found")
         try:

@@ -184,7 +184,7 @@ def weekly(
     sky = str(s.get("sky"))
     label = " (SYNTHETIC SKY)" if sky == "synthetic" else ""
     typer.echo(
-        f"strategy {strat.label()}, rho = {rho:g} deg, instrument {inst.name} "
+        f"strategy {strat.label()}, rho = {rho + 0.0:g} deg, instrument {inst.name} "
         f"(channel {s.get('channel')}), sky = {sky}{label}"
     )
     typer.echo(

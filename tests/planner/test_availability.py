@@ -355,3 +355,18 @@ def test_pairs_whose_spin_axes_coincide_are_planned_as_gapless(tmp_path):
     # each such passage gets the model's value for no gap: the value where two scans cross
     snr = x["snr"].to_numpy()[still]
     np.testing.assert_allclose(x["p_use"].to_numpy()[still], model(snr, 90.0, 0.0), atol=1e-12)
+
+
+def test_a_roll_of_minus_zero_is_zero_and_days_are_rounded():
+    import math
+
+    from tests.fakes import random_calibrators
+    from tests.planner.test_usability import _model
+
+    inst = Instrument.load("planck-hfi-857")
+    model = _model([5.0, 50.0, 100.0, 200.0, 400.0], [-1.0, 0.0, 1.0], [3.0, 4.4, 6.0])
+    model.instrument_hash = inst.hash()
+    res = av.plan_weekly(random_calibrators(200, seed=2), Ecliptic(), inst, model,
+                         rho_deg=-0.0, mission_days=7.1)  # fmt: skip
+    assert math.copysign(1.0, res.summary["rho_deg"]) == 1.0  # "rho = 0", never "-0"
+    assert res.weekly["days"].tolist() == [7.0, 0.1]

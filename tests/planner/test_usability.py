@@ -483,6 +483,11 @@ def test_load_model_takes_an_instrument_name(model, inst, tmp_path):
     assert by_name.instrument_hash == inst.hash()
     with pytest.raises(InputError, match="planck-hfi-999"):
         usability.load_model("planck-hfi-999", f)
+    # another instrument: the error names the file given
+    with pytest.raises(InputError, match=rf"^{f}: usability model was built for instrument"):
+        usability.load_model("planck-hfi-545", f)
+    with pytest.raises(InputError, match="is a folder; expected a usability model file"):
+        usability.load_model("planck-hfi-857", tmp_path)
 
 
 def test_a_roll_whose_grid_node_would_reach_90_deg_is_refused_plainly():
