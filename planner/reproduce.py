@@ -145,6 +145,12 @@ def _load_catalog_file(path):
     # the count tables need every channel's flux and the class: refused naming the file
     require_columns(df, ("class", "s353_jy", "s545_jy", "s857_jy"), where=str(path))
     prov = dict(df.attrs.get("provenance") or {})
+    whole = "selected" in df.columns and not bool(df["selected"].astype(bool).all())
+    if prov.get("stellar_controls") is None and whole:
+        # every PSC row is at hand (psc_flagged): the stellar control sample is computable
+        from catalog.selection import stellar_controls
+
+        prov["stellar_controls"] = stellar_controls(df)
     return df, prov.get("n_rows"), prov, _sed_label(prov)
 
 

@@ -359,6 +359,13 @@ def catalogue_table(
     for r in rows:
         if r.ours is not None and r.decimals == 0:
             r.ours = int(r.ours)
+    notes = [note] if note else []
+    if stellar is None:
+        notes.append(
+            "the stellar control sample is not shown: it needs every PSC row (the calibrator "
+            "cuts remove the stars), and the catalogue given holds only the selected "
+            "calibrators; give psc_flagged.parquet for it"
+        )
     return Table(
         "catalogue",
         "Calibrator selection",
@@ -366,7 +373,7 @@ def catalogue_table(
         "grade A or B, both detected, log10(S100/S60) > -0.3) and the stellar control "
         "sample (stellar colours, S100 >= 2 Jy) with its correlation grades.",
         rows,
-        notes=[note] if note else [],
+        notes=notes,
     )
 
 

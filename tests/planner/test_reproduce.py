@@ -493,6 +493,25 @@ def test_catalog_file_is_used_and_not_labelled_synthetic(tmp_path):
     from planner.reproduce_report import render_markdown
 
     assert "SYNTHETIC SKY" not in render_markdown(rep)
+    sel = next(t for t in rep.tables if t.id == "catalogue")
+    assert not any(r.key.startswith("stellar control") for r in sel.rows)
+    assert any("stellar control sample is not shown" in n for n in sel.notes)
+
+
+def test_a_flagged_catalogue_file_gives_the_stellar_control_sample(tmp_path):
+    from catalog.build import build_catalog
+    from catalog.selection import stellar_controls
+
+    res = build_catalog(sky="synthetic", n_rows=20000, out_dir=tmp_path / "c", n_mc=1)
+    st = reproduction_settings(realisations=2, rho_deg=(-1.0, 0.0, 2.0)).replace(
+        n_positions=4, phase_bin_deg=10.0
+    )
+    rep = rp.run_reproduction(catalog=tmp_path / "c" / "psc_flagged.parquet", settings=st,
+                              workers=1)  # fmt: skip
+    rows = rows_by_key(next(t for t in rep.tables if t.id == "catalogue"))
+    ref = stellar_controls(res.flagged)
+    assert rows["stellar control sample (about 450)"].ours == ref["count"]
+    assert rows["stellar control, 100 um grade B"].ours == ref["grade_100"].get("B", 0)
 
 
 @pytest.mark.browser
