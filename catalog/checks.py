@@ -141,6 +141,41 @@ def refuse_repeated_names(names: pd.Series, where: str, column: str) -> None:
         )
 
 
+def normalised_classes(values, where: str) -> np.ndarray:
+    """The ``class`` values stripped and lower-cased; anything but galactic or
+    extragalactic refused naming the first such row (1-based)."""
+    s = pd.Series(values).astype(str).str.strip().str.lower()
+    bad = ~s.isin(CLASSES).to_numpy()
+    if bad.any():
+        i, more = _first_and_more(bad)
+        raise InputError(
+            f"{where}: row {i + 1}, column class: {pd.Series(values).iloc[i]!r}; expected "
+            f"{' or '.join(CLASSES)}{more}"
+        )
+    return s.to_numpy(dtype=object)
+
+
+def as_frame(table, name: str = "catalog") -> pd.DataFrame:
+    """A pandas DataFrame of ``table``: a DataFrame as it is, an astropy Table converted.
+
+    Raises
+    ------
+    InputError
+        For anything else, naming the argument and what was expected.
+    """
+    if isinstance(table, pd.DataFrame):
+        return table
+    if hasattr(table, "to_pandas") and hasattr(table, "colnames"):  # an astropy Table
+        meta = {str(k): v for k, v in dict(getattr(table, "meta", {}) or {}).items()}
+        df = table.to_pandas()
+        df.attrs.update(meta)
+        return df
+    raise InputError(
+        f"{name}: got {type(table).__name__}; expected a pandas DataFrame or an astropy Table "
+        "(or a file path where one is accepted)"
+    )
+
+
 _MISSING_TEXT = ("", "nan", "null", "none", "--", "<na>")
 
 
@@ -219,12 +254,9 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         ``<where>: row N, column C: <value>; expected ...``.
     """
     if "class" in df.columns:
-        cls = df["class"].astype(str).str.strip().str.lower()
-        bad = ~cls.isin(CLASSES).to_numpy()
-        if bad.any():
-            raise _row_error(where, df, bad, "class", " or ".join(CLASSES))
-        if not (cls == df["class"]).all():
-            df["class"] = cls.to_numpy(dtype=object)
+        cls = normalised_classes(df["class"], where)
+        if not (cls == df["class"].to_numpy()).all():
+            df["class"] = cls
     if "name" in df.columns:
         refuse_repeated_names(df["name"].astype(str), where, "name")
     ranges = {

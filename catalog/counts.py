@@ -56,14 +56,18 @@ def counts_table(
     >>> [(x["freq_ghz"], x["n_galactic"]) for x in r]
     [(353, 0), (545, 0), (857, 1)]
     """
+    from catalog.checks import as_frame, normalised_classes
+
+    cat_df = as_frame(cat_df, "counts_table")
+    where = str(cat_df.attrs.get("path") or "counts")
     if "class" not in cat_df.columns:
-        raise InputError("counts: catalogue has no 'class' column; expected a pointcal catalogue")
+        raise InputError(f"{where}: catalogue has no 'class' column; expected a pointcal catalogue")
     noise = {int(k): float(v) for k, v in noise_jy.items()}
     freqs = sorted(noise)
     missing = [f"s{f}_jy" for f in freqs if f"s{f}_jy" not in cat_df.columns]
     if missing:
         raise InputError(
-            f"counts: catalogue lacks predicted-flux column(s) {', '.join(missing)}; "
+            f"{where}: catalogue lacks predicted-flux column(s) {', '.join(missing)}; "
             "expected a catalogue written by 'pointcal catalog build'"
         )
     snr_list = [float(s) for s in snrs]
@@ -72,7 +76,7 @@ def counts_table(
     df = cat_df
     if "selected" in df.columns:
         df = df[df["selected"].astype(bool).to_numpy()]
-    cls = df["class"].astype(str).to_numpy()
+    cls = normalised_classes(df["class"], where)
     is_gal = cls == "galactic"
     is_xgal = cls == "extragalactic"
     rows = []

@@ -349,14 +349,9 @@ def _check_input(df: pd.DataFrame) -> None:
             f"predict_fluxes: input table lacks column(s) {', '.join(missing)}; expected the "
             "normalised PSC columns fnu_*, e_fnu_*, q_* (Jy) and class"
         )
-    cls = df["class"].astype(str).to_numpy()
-    bad = ~np.isin(cls, ["galactic", "extragalactic"])
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise InputError(
-            f"predict_fluxes: column class, row {i + 1}: got {cls[i]!r}; expected 'galactic' or "
-            f"'extragalactic' ({int(bad.sum())} such rows)"
-        )
+    from catalog.checks import normalised_classes
+
+    normalised_classes(df["class"], "predict_fluxes")
 
 
 def _col(df, name):
@@ -417,6 +412,9 @@ def predict_fluxes(
     >>> pred = predict_fluxes(psc_df, n_mc=200, seed=0)  # doctest: +SKIP
     >>> summarise_flags(pred)  # doctest: +SKIP
     """
+    from catalog.checks import as_frame
+
+    df = as_frame(df, "predict_fluxes")
     _check_input(df)
     if sed_model not in SED_CHOICES:
         raise InputError(f"--sed: got {sed_model!r}; expected {' or '.join(SED_CHOICES)}")
@@ -428,7 +426,7 @@ def predict_fluxes(
     e25, e60, e100 = (np.nan_to_num(_col(df, f"e_fnu_{b}"), nan=0.0) for b in (25, 60, 100))
     e25, e60, e100 = (np.abs(v) for v in (e25, e60, e100))
     q25, q60, q100 = (_col(df, f"q_{b}") for b in (25, 60, 100))
-    galaxy = df["class"].astype(str).to_numpy() == "extragalactic"
+    galaxy = df["class"].astype(str).str.strip().str.lower().to_numpy() == "extragalactic"
 
     model = np.full(n, "none", dtype=object)
     flag = np.full(n, FLAG_OK, dtype=object)

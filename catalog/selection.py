@@ -134,6 +134,9 @@ def stellar_controls(df: pd.DataFrame) -> dict:
     >>> stellar_controls(pd.DataFrame([star]))["grade_100"]["B"]
     1
     """
+    from catalog.checks import as_frame
+
+    df = as_frame(df, "stellar_controls")
     _require(df, ("cc_60", "cc_100"), "stellar_controls")
     m = stellar_mask(df)
     result: dict = {"count": int(m.sum())}

@@ -477,7 +477,15 @@ def plan_weekly(
         path = str(catalog)
         catalog = load_catalog(catalog)
     else:
-        path = catalog.attrs.get("path")
+        # a frame (or astropy Table) gets the checks a file gets, on a copy: the caller's
+        # frame is not changed, and its rows are named as the caller numbers them
+        from catalog.checks import as_frame, check_calibrator_values  # noqa: PLC0415
+
+        given = as_frame(catalog, "catalog")
+        path = given.attrs.get("path")
+        catalog = given.copy()
+        catalog.attrs = dict(given.attrs)
+        check_calibrator_values(catalog, f"catalogue DataFrame{f' (from {path})' if path else ''}")
     # every cheap check before a model is loaded or built
     _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
     model = _resolve_model(
@@ -500,6 +508,8 @@ def plan_weekly(
     xc = _crossings.compute_crossings(
         cat, strategy, instrument, mission_days=mission_days, progress=progress
     )
+    # source_index points at the rows of the catalogue given, not of its usable subset
+    xc["source_index"] = np.flatnonzero(keep)[xc["source_index"].to_numpy(np.int64)]
     req = requirement_arcmin
     if req is None:
         req = getattr(model, "requirement_arcmin", None)

@@ -34,6 +34,7 @@ passages found, and the passages are exactly the runs of crossing rings defined 
 
 from __future__ import annotations
 
+import os
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -571,8 +572,9 @@ def compute_crossings(
         :func:`planner.channels.source_snr` (``attrs["channel"]`` names the channel).
     strategy : ScanningStrategy or str
         A strategy object or anything :func:`planner.scanning.load_strategy` reads.
-    instrument : Instrument
-        Needs ``boresight_deg``, ``noise_jy``, ``cross_scan_rad(rho_rad)``, ``sigma_rad``.
+    instrument : Instrument or str
+        Needs ``boresight_deg``, ``noise_jy``, ``cross_scan_rad(rho_rad)``, ``sigma_rad``
+        (a preset name or instrument TOML path is loaded).
     mission_days : float
         Mission length; rings are hourly (the strategy's ``ring_hours``).
     start : str or astropy Time, optional
@@ -604,8 +606,14 @@ def compute_crossings(
     """
     import pandas as pd
 
+    from catalog.checks import as_frame
     from planner import channels as _channels
 
+    if isinstance(instrument, str | os.PathLike):
+        from planner.instrument import Instrument
+
+        instrument = Instrument.load(instrument)
+    catalog_df = as_frame(catalog_df, "catalog_df")
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)

@@ -320,7 +320,10 @@ def run_sweep(
     """
     t0 = time.perf_counter()
     rho_deg_list, requirement_list = _checked_lists(rho_deg_list, requirement_list)
-    strategies = list(strategies)
+    from planner.scanning import ScanningStrategy, load_strategy
+
+    # names, TOML files and module:Class strings as load_strategy reads them
+    strategies = [s if isinstance(s, ScanningStrategy) else load_strategy(s) for s in strategies]
     if not strategies:
         raise InputError("strategies: no strategy to evaluate")
     keys = [strategy_key(s) for s in strategies]

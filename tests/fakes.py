@@ -75,3 +75,26 @@ def count_calls(monkeypatch, owner, name: str) -> list:
 
     monkeypatch.setattr(owner, name, counted)
     return calls
+
+
+def sky_columns(elon_deg, elat_deg) -> dict:
+    """``ra_deg, dec_deg, elon_deg, elat_deg, glon_deg, glat_deg`` of ecliptic positions:
+    a test catalogue placed in the ecliptic frame, with the other columns consistent (the
+    planner refuses ecliptic or galactic columns that are not those of ra/dec)."""
+    import astropy.units as u
+    from astropy.coordinates import FK5, BarycentricTrueEcliptic, SkyCoord
+
+    ecl = SkyCoord(
+        np.asarray(elon_deg, float) * u.deg,
+        np.asarray(elat_deg, float) * u.deg,
+        frame=BarycentricTrueEcliptic(equinox="J2000"),
+    )
+    eq = ecl.transform_to(FK5(equinox="J2000"))
+    return {
+        "ra_deg": eq.ra.deg,
+        "dec_deg": eq.dec.deg,
+        "elon_deg": np.asarray(elon_deg, float),
+        "elat_deg": np.asarray(elat_deg, float),
+        "glon_deg": eq.galactic.l.deg,
+        "glat_deg": eq.galactic.b.deg,
+    }

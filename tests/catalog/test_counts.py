@@ -93,3 +93,18 @@ def test_bad_input():
         counts_table(frame().drop(columns=["s545_jy"]))
     with pytest.raises(InputError, match="snrs"):
         counts_table(frame(), snrs=(10, -1))
+
+
+def test_an_astropy_table_and_class_spellings_count_alike():
+    from astropy.table import Table
+
+    rng = np.random.default_rng(4)
+    df = pd.DataFrame({"class": rng.choice(["galactic", "extragalactic"], 300),
+                       "s353_jy": rng.uniform(0, 40, 300), "s545_jy": rng.uniform(0, 60, 300),
+                       "s857_jy": rng.uniform(0, 90, 300)})  # fmt: skip
+    ref = counts_table(df)["rows"]
+    assert counts_table(Table.from_pandas(df))["rows"] == ref
+    spelt = df.assign(**{"class": " " + df["class"].str.upper()})
+    assert counts_table(spelt)["rows"] == ref
+    with pytest.raises(InputError, match="row 2, column class: 'star'"):
+        counts_table(df.assign(**{"class": ["galactic", "star"] * 150}))

@@ -173,7 +173,7 @@ def test_missing_columns_and_bad_class_raise_input_error():
     with pytest.raises(InputError, match="e_fnu_60"):
         flux.predict_fluxes(df.drop(columns=["e_fnu_60"]))
     bad = df.assign(**{"class": "star"})
-    with pytest.raises(InputError, match="class.*row 1.*'star'"):
+    with pytest.raises(InputError, match="row 1, column class: 'star'"):
         flux.predict_fluxes(bad)
     with pytest.raises(InputError, match="n_mc"):
         flux.predict_fluxes(df, n_mc=-1)

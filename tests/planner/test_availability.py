@@ -13,6 +13,7 @@ from planner import availability as av
 from planner.instrument import Instrument
 from planner.scanning import Ecliptic, Sinusoidal
 from planner.simulation import code_version as sim_code_version
+from tests.fakes import sky_columns
 
 YEAR = 365.25
 
@@ -59,12 +60,7 @@ def _catalog(n, seed=0, elat_max=90.0):
         {
             "name": [f"src{i:05d}" for i in range(n)],
             "class": np.where(rng.random(n) < 0.4, "galactic", "extragalactic"),
-            "ra_deg": lon,
-            "dec_deg": lat,
-            "elon_deg": lon,
-            "elat_deg": lat,
-            "glon_deg": rng.uniform(0, 360, n),
-            "glat_deg": rng.uniform(-30, 30, n),
+            **sky_columns(lon, lat),
             "s857_jy": rng.uniform(1, 60, n),
         }
     )
@@ -370,3 +366,43 @@ def test_a_roll_of_minus_zero_is_zero_and_days_are_rounded():
                          rho_deg=-0.0, mission_days=7.1)  # fmt: skip
     assert math.copysign(1.0, res.summary["rho_deg"]) == 1.0  # "rho = 0", never "-0"
     assert res.weekly["days"].tolist() == [7.0, 0.1]
+
+
+def test_a_frame_is_read_as_a_file_is_and_left_unchanged(inst):
+    # a notebook's frame: capitalised classes, a few rows without flux, an astropy Table
+    from astropy.table import Table
+
+    cat = _catalog(600, seed=8)
+    cat.loc[[3, 10, 11], "s857_jy"] = np.nan  # no flux: skipped
+    edited = cat.copy()
+    edited["class"] = edited["class"].str.capitalize()
+    before = edited.copy()
+    model = FakeModel(inst.hash())
+    ref = av.plan_weekly(cat, Ecliptic(), inst, model, mission_days=60.0)
+    got = av.plan_weekly(edited, Ecliptic(), inst, model, mission_days=60.0)
+    pd.testing.assert_frame_equal(edited, before)  # the caller's frame is not changed
+    assert got.summary["galactic"] == ref.summary["galactic"]
+    assert got.summary["galactic"]["total"] > 0
+    # source_index points at the rows of the catalogue given (flux-less rows included)
+    x = got.crossings
+    assert (cat["name"].to_numpy()[x["source_index"].to_numpy()] == x["name"].to_numpy()).all()
+    tab = av.plan_weekly(Table.from_pandas(cat), Ecliptic(), inst, model, mission_days=60.0)
+    assert tab.summary["total"] == ref.summary["total"]
+    bad = cat.copy()
+    bad.loc[4, "class"] = "star"
+    with pytest.raises(InputError, match="catalogue DataFrame: row 5, column class: 'star'"):
+        av.plan_weekly(bad, Ecliptic(), inst, model, mission_days=60.0)
+
+
+def test_crossings_and_sweeps_take_names(inst, tmp_path):
+    from planner import crossings as cx
+    from planner import sweep
+
+    cat = _catalog(300, seed=9)
+    by_name = cx.compute_crossings(cat, "ecliptic", "planck-hfi-857", mission_days=30.0)
+    by_obj = cx.compute_crossings(cat, Ecliptic(), inst, mission_days=30.0)
+    pd.testing.assert_frame_equal(by_name, by_obj)
+    res = sweep.run_sweep(cat, ["ecliptic"], inst, FakeModel(inst.hash()), rho_deg_list=[0.0],
+                          requirement_list=[4.4], out_dir=tmp_path / "s",
+                          scheduler="synchronous", mission_days=30.0)  # fmt: skip
+    assert len(res.table) == 1 and res.table["strategy"].iloc[0] == "ecliptic"

@@ -38,24 +38,16 @@ class IdentityModel:
 
 def sky(n=600, seed=4):
     """Fluxes drawn independently per channel, so a plan on the wrong column shows."""
-    import astropy.units as u
-    from astropy.coordinates import FK5, BarycentricTrueEcliptic, SkyCoord
+    from tests.fakes import sky_columns
 
     rng = np.random.default_rng(seed)
     lon = rng.uniform(0, 360, n)
     lat = np.degrees(np.arcsin(rng.uniform(-1, 1, n)))
-    ecl = SkyCoord(lon * u.deg, lat * u.deg, frame=BarycentricTrueEcliptic(equinox="J2000"))
-    eq = ecl.transform_to(FK5(equinox="J2000"))
     df = pd.DataFrame(
         {
             "name": [f"src{i:04d}" for i in range(n)],
             "class": np.where(rng.random(n) < 0.5, "galactic", "extragalactic"),
-            "ra_deg": eq.ra.deg,
-            "dec_deg": eq.dec.deg,
-            "elon_deg": lon,
-            "elat_deg": lat,
-            "glon_deg": eq.galactic.l.deg,
-            "glat_deg": eq.galactic.b.deg,
+            **sky_columns(lon, lat),
             "s857_jy": rng.uniform(1, 80, n),
             "s545_jy": rng.uniform(0.5, 30, n),
         }
