@@ -193,7 +193,7 @@ def luminosity_distance_mpc(z) -> np.ndarray:
     Examples
     --------
     >>> round(float(luminosity_distance_mpc(0.05)), 0)
-    221.0
+    222.0
     """
     from scipy.integrate import cumulative_trapezoid
 

@@ -458,6 +458,11 @@ def plan_weekly(
         raise InputError(
             f"galactic_spread: {galactic_spread!r}; expected one of {', '.join(GALACTIC_SPREAD_MODES)}"
         )
+    from catalog.quantities import value_in  # noqa: PLC0415
+
+    rho_deg = value_in(rho_deg, "deg", "rho_deg")
+    requirement_arcmin = value_in(requirement_arcmin, "arcmin", "requirement_arcmin")
+    mission_days = value_in(mission_days, "day", "mission_days")
     rho_deg = float(rho_deg) + 0.0  # (-0 is 0: no "rho = -0 deg" label)
     if not np.isfinite(rho_deg) or abs(rho_deg) > 90:
         raise InputError(f"rho_deg: {rho_deg}; expected a roll angle in degrees, |rho| <= 90")

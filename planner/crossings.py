@@ -607,8 +607,11 @@ def compute_crossings(
     import pandas as pd
 
     from catalog.checks import as_frame
+    from catalog.quantities import value_in
     from planner import channels as _channels
 
+    mission_days = value_in(mission_days, "day", "mission_days")
+    reach_arcmin = value_in(reach_arcmin, "arcmin", "reach_arcmin")
     if isinstance(instrument, str | os.PathLike):
         from planner.instrument import Instrument
 

@@ -325,8 +325,10 @@ def pointing_bias(ell, sigma_p_rad):
     >>> float(pointing_bias(0, 1e-3))
     0.0
     """
+    from catalog.quantities import value_in
+
     ell = np.asarray(ell, dtype=float)
-    s = np.asarray(sigma_p_rad, dtype=float)
+    s = np.asarray(value_in(sigma_p_rad, "rad", "sigma_p_rad"), dtype=float)
     return -np.expm1(-(ell**2) * s**2)
 
 
@@ -476,10 +478,13 @@ def roll_requirement_arcmin(max_error_arcmin, radius_deg):
     >>> round(float(roll_requirement_arcmin(1.0, 180 / np.pi)), 12)
     1.0
     """
-    r = np.asarray(radius_deg, dtype=float)
+    from catalog.quantities import value_in
+
+    r = np.asarray(value_in(radius_deg, "deg", "radius_deg"), dtype=float)
     if np.any(~np.isfinite(r) | (r <= 0)):
         raise InputError(f"radius_deg {radius_deg!r}: expected a distance > 0 deg")
-    return np.asarray(max_error_arcmin, dtype=float) / (r * DEG_RAD)
+    p = value_in(max_error_arcmin, "arcmin", "max_error_arcmin")
+    return np.asarray(p, dtype=float) / (r * DEG_RAD)
 
 
 def allowed_source_position_error_arcsec(
@@ -496,8 +501,12 @@ def allowed_source_position_error_arcsec(
     >>> round(float(allowed_source_position_error_arcsec(5.0, 3.0, 1.0)), 4)  # sqrt(31)
     5.5678
     """
-    sa = np.asarray(sigma_alpha_arcsec, dtype=float)
-    arg = 2.0 * (sa**2 - float(sigma_c_arcsec) ** 2) - float(sigma_sa_arcsec) ** 2
+    from catalog.quantities import value_in
+
+    sa = np.asarray(value_in(sigma_alpha_arcsec, "arcsec", "sigma_alpha_arcsec"), dtype=float)
+    sc = float(value_in(sigma_c_arcsec, "arcsec", "sigma_c_arcsec"))
+    ssa = float(value_in(sigma_sa_arcsec, "arcsec", "sigma_sa_arcsec"))
+    arg = 2.0 * (sa**2 - sc**2) - ssa**2
     return np.where(arg >= 0, np.sqrt(np.maximum(arg, 0.0)), np.nan)
 
 
@@ -512,8 +521,10 @@ def allowed_roll_error_arcmin(sigma_alpha_arcsec, max_error_arcmin, radius_deg):
     >>> float(allowed_roll_error_arcmin(0.0, 1.0, 180 / np.pi))  # all the budget to roll
     1.0
     """
-    p_arcsec = np.asarray(max_error_arcmin, dtype=float) * 60.0
-    sa = np.asarray(sigma_alpha_arcsec, dtype=float)
+    from catalog.quantities import value_in
+
+    p_arcsec = np.asarray(value_in(max_error_arcmin, "arcmin", "max_error_arcmin"), float) * 60.0
+    sa = np.asarray(value_in(sigma_alpha_arcsec, "arcsec", "sigma_alpha_arcsec"), dtype=float)
     arg = p_arcsec**2 - sa**2
     rest_arcmin = np.where(arg >= 0, np.sqrt(np.maximum(arg, 0.0)), np.nan) / 60.0
     return roll_requirement_arcmin(rest_arcmin, radius_deg)

@@ -165,6 +165,25 @@ class SimulationSettings:
     report_snr: tuple[float, ...] = DEFAULT_REPORT_SNR
 
     def __post_init__(self) -> None:
+        from catalog.quantities import value_in  # noqa: PLC0415
+
+        # Quantities in the unit of the name; numpy scalars as plain numbers (JSON, hash):
+        # seed=2003.0 and seed=np.int64(2003) are the default settings, with its hash.
+        for name, unit in (("rho_deg", "deg"), ("requirement_axis_arcmin", "arcmin"),
+                           ("requirement_arcmin", "arcmin"), ("step_arcmin", "arcmin"),
+                           ("phase_bin_deg", "deg")):  # fmt: skip
+            if hasattr(self, name):
+                object.__setattr__(self, name, value_in(getattr(self, name), unit, name))
+        for name in ("seed", "realisations", "n_positions", "max_repointings"):
+            v = getattr(self, name, None)
+            if isinstance(v, float | np.floating | np.integer) and not isinstance(v, bool):
+                if float(v) != int(v):
+                    raise InputError(f"{name}: expected an integer, got {v!r}")
+                object.__setattr__(self, name, int(v))
+        for name in ("requirement_arcmin", "step_arcmin", "detect_sigma", "phase_bin_deg"):
+            v = getattr(self, name, None)
+            if isinstance(v, np.floating | np.integer):
+                object.__setattr__(self, name, float(v))
         # the reading of each step that the criterion implies, unless set explicitly
         if self.criterion in CRITERION_DEFAULTS:
             for name, val in CRITERION_DEFAULTS[self.criterion].items():
@@ -199,6 +218,12 @@ class SimulationSettings:
             raise InputError(
                 f"rho_deg: every roll angle must satisfy |rho| < 90 deg, got {list(self.rho_deg)}"
             )
+        for name in ("snr", "rho_deg"):  # the model's axes: interpolation needs them sorted
+            ax = np.asarray(getattr(self, name))
+            if ax.size > 1 and not np.all(np.diff(ax) > 0):
+                raise InputError(
+                    f"{name}: expected strictly increasing values, got {list(getattr(self, name))}"
+                )
         if int(self.realisations) != self.realisations or self.realisations < 1:
             raise InputError(f"realisations: expected an integer >= 1, got {self.realisations}")
         if int(self.n_positions) != self.n_positions or self.n_positions < 1:

@@ -195,6 +195,10 @@ def _report_progress(progress, total: int):
 # the sweep
 # --------------------------------------------------------------------------------------
 def _checked_lists(rho_deg_list, requirement_list) -> tuple[list[float], list[float]]:
+    from catalog.quantities import values_in
+
+    rho_deg_list = values_in(rho_deg_list, "deg", "rho_deg_list")
+    requirement_list = values_in(requirement_list, "arcmin", "requirement_list")
     rhos = [float(r) + 0.0 for r in rho_deg_list]  # (-0 is 0)
     reqs = [float(r) for r in requirement_list]
     if not rhos:
@@ -320,6 +324,9 @@ def run_sweep(
     """
     t0 = time.perf_counter()
     rho_deg_list, requirement_list = _checked_lists(rho_deg_list, requirement_list)
+    from catalog.quantities import value_in
+
+    mission_days = value_in(mission_days, "day", "mission_days")
     from planner.scanning import ScanningStrategy, load_strategy
 
     # names, TOML files and module:Class strings as load_strategy reads them

@@ -98,10 +98,15 @@ def covering_settings(settings=None, *, rho_deg=None, requirement_arcmin=None):
     >>> covering_settings(SimulationSettings(), rho_deg=[6.2]).rho_deg[-1]
     6.5
     """
+    from catalog.quantities import values_in  # noqa: PLC0415
     from planner.simulation import SimulationSettings  # noqa: PLC0415
 
     st = settings or SimulationSettings()
     changes = {}
+    if rho_deg is not None:
+        rho_deg = values_in(rho_deg, "deg", "rho_deg")
+    if requirement_arcmin is not None:
+        requirement_arcmin = values_in(requirement_arcmin, "arcmin", "requirement_arcmin")
 
     def widen(axis, values, default_step, name, lo_limit=None, hi_limit=None):
         ax = np.asarray(axis, float)
@@ -202,6 +207,12 @@ def load_model(
     >>> m = load_model(Instrument.load("planck-hfi-857"), "reports/sim/usability.npz")  # doctest: +SKIP
     >>> m = load_model("planck-hfi-857")  # a preset name or TOML path works too  # doctest: +SKIP
     """
+    from catalog.quantities import values_in  # noqa: PLC0415
+
+    if rho_deg is not None:
+        rho_deg = values_in(rho_deg, "deg", "rho_deg")
+    if requirement_arcmin is not None:
+        requirement_arcmin = values_in(requirement_arcmin, "arcmin", "requirement_arcmin")
     if isinstance(instrument, str | os.PathLike):
         from planner.instrument import Instrument  # noqa: PLC0415
 

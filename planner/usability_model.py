@@ -277,6 +277,12 @@ class UsabilityModel:
         OutsideGridError
             A roll, requirement or SNR the grid does not cover (:meth:`check_range`).
         """
+        from catalog.quantities import value_in  # noqa: PLC0415
+
+        psi_deg = value_in(psi_deg, "deg", "psi_deg")
+        rho_deg = value_in(rho_deg, "deg", "rho_deg")
+        requirement_arcmin = value_in(requirement_arcmin, "arcmin", "requirement_arcmin")
+        step_arcmin = value_in(step_arcmin, "arcmin", "step_arcmin")
         req = self.requirement_arcmin if requirement_arcmin is None else requirement_arcmin
         step = self.step_arcmin if step_arcmin is None else step_arcmin
         snr, psi, rho, req, step = np.broadcast_arrays(
@@ -352,6 +358,13 @@ class UsabilityModel:
         >>> p.shape  # doctest: +SKIP
         (2, 2, 2)
         """
+        from catalog.quantities import value_in, values_in  # noqa: PLC0415
+
+        psi_deg = value_in(psi_deg, "deg", "psi_deg")
+        rho_deg_list = values_in(rho_deg_list, "deg", "rho_deg_list")
+        if requirement_list is not None:
+            requirement_list = values_in(requirement_list, "arcmin", "requirement_list")
+        step_arcmin = value_in(step_arcmin, "arcmin", "step_arcmin")
         step = self.step_arcmin if step_arcmin is None else step_arcmin
         snr, psi, step = np.broadcast_arrays(
             np.asarray(snr, float), np.asarray(psi_deg, float), np.asarray(step, float)
