@@ -70,7 +70,7 @@ def counts_table(
             f"{where}: catalogue lacks predicted-flux column(s) {', '.join(missing)}; "
             "expected a catalogue written by 'pointcal catalog build'"
         )
-    snr_list = [float(s) for s in snrs]
+    snr_list = [float(s) for s in np.atleast_1d(snrs)]  # (one SNR is a list of one)
     if not snr_list or any(not np.isfinite(s) or s <= 0 for s in snr_list):
         raise InputError(f"counts: snrs {list(snrs)!r}; expected positive numbers")
     df = cat_df

@@ -111,7 +111,8 @@ def sinusoidal_grid(
     from planner.scanning import Sinusoidal
 
     def uniq(vals):
-        return list(dict.fromkeys(float(v) for v in vals))
+        # (one value is a list of one)
+        return list(dict.fromkeys(float(v) for v in np.atleast_1d(np.asarray(vals, dtype=float))))
 
     phases = uniq(phases_deg)
     if dedupe_phase:
