@@ -209,6 +209,11 @@ def main(argv=None) -> int:
     record("pointcal ecliptic 1 yr", t, n_x)
     t, k = best_of(lambda: kernel(P, ecl, YEAR), args.repeat, args.clock, lambda k: k[:1])
     record("  kernel (find_passages) ecliptic 1 yr", t, len(k[0]))
+    # The brute force counts runs of crossing rings, as the kernel does; the crossing step's
+    # table then leaves out the runs cut by the mission's edge without their pair: compare
+    # the brute force with the kernel's runs.
+    src_pc = np.asarray(k[0])
+    n_pc_sub = int(np.count_nonzero(src_pc < nb))
     t, n_ana = best_of(lambda: analytic_times(P, target, lon0, rate, YEAR), 5, args.clock)
     record("analytic ecliptic 1 yr", t, n_ana, "(row-centre passage times)")
     Z = ecl.ring_axes(YEAR)
