@@ -106,12 +106,6 @@ def add_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-def _precheck_out_dir(out_dir) -> None:
-    from catalog.atomic import check_out_dir
-
-    check_out_dir(out_dir)
-
-
 def _resolve_inputs(sky, psc, pscz, seed, n_rows=None):
     from catalog.ingest import resolve_inputs
 
@@ -303,7 +297,9 @@ def build_catalog(
     # 1. inputs -------------------------------------------------------------------------
     t0 = stage(0)
     if out_dir is not None:
-        _precheck_out_dir(out_dir)
+        from catalog.atomic import check_out_dir
+
+        check_out_dir(out_dir)  # before the (possibly long) build
     # four arguments when n_rows is not used: the signature the tests' fakes implement
     args = (sky, psc, pscz, seed) if n_rows is None else (sky, psc, pscz, seed, n_rows)
     psc_df, pscz_df, prov_in = _resolve_inputs(*args)

@@ -352,14 +352,6 @@ def spread_galactic_paper(df: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     return out
 
 
-def _resolve_instrument(instrument):
-    if isinstance(instrument, str | os.PathLike):
-        from planner.instrument import Instrument
-
-        return Instrument.load(instrument)
-    return instrument
-
-
 def _resolve_model(model, instrument, progress=None, *, rho_deg=None, requirement_arcmin=None):
     if model is None:
         from planner import usability
@@ -472,7 +464,9 @@ def plan_weekly(
             raise InputError(
                 f"requirement_arcmin: {requirement_arcmin}; expected a positive number of arcmin"
             )
-    instrument = _resolve_instrument(instrument)
+    from planner.instrument import as_instrument  # noqa: PLC0415
+
+    instrument = as_instrument(instrument)
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)

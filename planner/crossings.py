@@ -34,7 +34,6 @@ passages found, and the passages are exactly the runs of crossing rings defined 
 
 from __future__ import annotations
 
-import os
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -612,10 +611,9 @@ def compute_crossings(
 
     mission_days = value_in(mission_days, "day", "mission_days")
     reach_arcmin = value_in(reach_arcmin, "arcmin", "reach_arcmin")
-    if isinstance(instrument, str | os.PathLike):
-        from planner.instrument import Instrument
+    from planner.instrument import as_instrument
 
-        instrument = Instrument.load(instrument)
+    instrument = as_instrument(instrument)
     catalog_df = as_frame(catalog_df, "catalog_df")
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)

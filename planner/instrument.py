@@ -549,3 +549,18 @@ def list_instruments() -> list[str]:
 def load_instrument(name_or_path: str | Path) -> Instrument:
     """Shorthand for :meth:`Instrument.load`."""
     return Instrument.load(name_or_path)
+
+
+def as_instrument(instrument) -> Instrument:
+    """``instrument`` itself, or the preset / TOML file it names (:meth:`Instrument.load`).
+
+    Examples
+    --------
+    >>> as_instrument("planck-hfi-857").name
+    'planck-hfi-857'
+    """
+    import os
+
+    if isinstance(instrument, str | os.PathLike):
+        return Instrument.load(instrument)
+    return instrument

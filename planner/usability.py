@@ -13,7 +13,6 @@ simulated by other code is rebuilt, :func:`cached_model`),
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -213,10 +212,9 @@ def load_model(
         rho_deg = values_in(rho_deg, "deg", "rho_deg")
     if requirement_arcmin is not None:
         requirement_arcmin = values_in(requirement_arcmin, "arcmin", "requirement_arcmin")
-    if isinstance(instrument, str | os.PathLike):
-        from planner.instrument import Instrument  # noqa: PLC0415
+    from planner.instrument import as_instrument  # noqa: PLC0415
 
-        instrument = Instrument.load(instrument)
+    instrument = as_instrument(instrument)
     if path is not None:
         model = UsabilityModel.load(path)
         try:

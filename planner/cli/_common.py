@@ -16,7 +16,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
-from catalog.errors import UsageError
+from catalog.errors import InputError, UsageError
 from catalog.jsonutil import dumps_json
 
 #: Human-facing messages go to stderr so that ``--json`` output on stdout stays clean.
@@ -171,6 +171,18 @@ def check_number(
         kind = "an integer" if integer else "a number"
         raise UsageError(f"{name}: got {value!r}; expected {kind} in {rng}")
     return value
+
+
+@contextlib.contextmanager
+def usage_errors() -> Iterator[None]:
+    """An :class:`InputError` raised inside is a usage error: the library refused the value
+    of an option (exit 2, as an option out of range)."""
+    try:
+        yield
+    except UsageError:
+        raise
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def check_choice(value: str | None, name: str, choices) -> str | None:

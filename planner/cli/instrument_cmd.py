@@ -91,16 +91,12 @@ def show(
     json_out: bool = typer.Option(False, "--json", help="Print JSON only, on stdout."),
 ) -> None:
     """Show a focal plane: offsets from the FRP, FWHM, NS_sep, noise, extent versus roll."""
-    from catalog.errors import InputError, UsageError
+    from planner.cli._common import usage_errors
     from planner.instrument import Instrument
     from planner.two_ring import check_rho_deg
 
-    try:
+    with usage_errors():  # an option value out of range
         rho_deg = check_rho_deg(parse_float_list(rho, "--rho"), "--rho")
-    except UsageError:
-        raise
-    except InputError as exc:  # an option value out of range
-        raise UsageError(str(exc)) from None
     inst = Instrument.load(name_or_toml)
     doc = instrument_summary(inst, rho_deg)
     if json_out:

@@ -7,17 +7,16 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError, UsageError
+from catalog.errors import UsageError
 
 
 def _channel(value, name: str):
     """The preset channel; an unknown one is a usage error naming the option."""
+    from planner.cli._common import usage_errors
     from planner.requirements import get_channel
 
-    try:
+    with usage_errors():
         return get_channel(value, name=name)
-    except InputError as exc:
-        raise UsageError(str(exc)) from None
 
 
 def _int_channels(text: str) -> list[int]:

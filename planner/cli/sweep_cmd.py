@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError, Interrupted, UsageError
+from catalog.errors import InputError, Interrupted
 
 
 class SweepInterrupted(Interrupted):
@@ -86,6 +86,7 @@ def add_sweep(plan_app: typer.Typer) -> None:
             out_console,
             parse_float_list,
             print_json,
+            usage_errors,
         )
         from planner.cli._common import progress as progress_bar
         from planner.sweep import load_inputs, run_sweep, sinusoidal_grid
@@ -117,10 +118,8 @@ def add_sweep(plan_app: typer.Typer) -> None:
         check_sweep(n_grid, len(rhos), len(reqs), mission_days)
         # Build (and so validate, e.g. A > 10 deg) every strategy before any heavy work;
         # a value the strategy refuses came from an option: a usage error
-        try:
+        with usage_errors():
             strategies = sinusoidal_grid(*grid, force=force)
-        except InputError as exc:
-            raise UsageError(str(exc)) from None
         # Each worker plans one strategy at a time: the rings of the longest-sampled one.
         ring_hours = min(float(getattr(st, "ring_hours", 1.0)) for st in strategies)
         check_plan(mission_days, ring_hours, 0, what="plan sweep")
