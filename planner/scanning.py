@@ -617,12 +617,10 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
         raise InputError(f"strategy {spec!r}: {mod_name} has no attribute {cls_name!r}")
     source = {"python": spec}
     if mod_name.endswith(".py"):
-        source |= {"file": str(path.absolute()), "sha256": _sha256(path)}
+        from catalog.atomic import sha256_file
+
+        source |= {"file": str(path.absolute()), "sha256": sha256_file(path)}
     return PythonStrategy(obj, source=source, **params)
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
