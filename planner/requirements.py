@@ -530,6 +530,14 @@ def allowed_roll_error_arcmin(sigma_alpha_arcsec, max_error_arcmin, radius_deg):
     return roll_requirement_arcmin(rest_arcmin, radius_deg)
 
 
+def _as_list(values) -> list:
+    """A list of the values; one value (a number, or a string such as "143") is a list of
+    one, not a sequence of characters."""
+    if isinstance(values, str | bytes) or np.ndim(values) == 0:
+        return [values]
+    return list(values)
+
+
 def fsky_key(fsky: float) -> str:
     """``"0.7"``, ``"1.0"`` (at least one decimal), used in the budget's column names."""
     s = f"{float(fsky):g}"
@@ -562,9 +570,12 @@ def error_budget(
     sc = _check_positive(sigma_c_arcsec, "sigma_c_arcsec", allow_zero=True)
     ssa = _check_positive(sigma_sa_arcsec, "sigma_sa_arcsec", allow_zero=True)
     sig = np.array(
-        [_check_positive(s, "sigma_alpha_arcsec", allow_zero=True) for s in sigma_alpha_arcsec_list]
+        [
+            _check_positive(s, "sigma_alpha_arcsec", allow_zero=True)
+            for s in _as_list(sigma_alpha_arcsec_list)
+        ]
     )
-    fskies = [_check_fsky(f) for f in fsky_list]
+    fskies = [_check_fsky(f) for f in _as_list(fsky_list)]
     p_arcmin = {f: max_pointing_error_arcmin(ch, fsky=f, cl=cl) for f in fskies}
     roll = {f: allowed_roll_error_arcmin(sig, p_arcmin[f], ch.radius_deg) for f in fskies}
     pt = allowed_source_position_error_arcsec(sig, sc, ssa)
@@ -612,10 +623,10 @@ def requirements_report(
     >>> rep["pointing"][0]["freq_ghz"], rep["budget_channel"]["freq_ghz"]
     (143, 143)
     """
-    chans = [get_channel(c) for c in channels]
+    chans = [get_channel(c) for c in _as_list(channels)]
     if not chans:
         raise InputError("channels: no channel given; expected e.g. 100,143,217,353,545")
-    fskies = [_check_fsky(f) for f in fsky_list]
+    fskies = [_check_fsky(f) for f in _as_list(fsky_list)]
     if not fskies:
         raise InputError("fsky: no value given; expected e.g. 0.7,1.0")
     pointing = []

@@ -374,3 +374,11 @@ def test_a_repeated_sky_fraction_is_listed_once(capsys):
     rep = json.loads(capsys.readouterr().out)
     assert sorted(r["fsky"] for r in rep["pointing"]) == [0.7, 1.0]
     assert all(r["freq_ghz"] == 143 for r in rep["pointing"])
+
+
+def test_one_value_where_a_list_is_expected_is_a_list_of_one():
+    assert rq.error_budget(4) == rq.error_budget((4,))
+    assert rq.error_budget(fsky_list=0.5) == rq.error_budget(fsky_list=(0.5,))
+    one = rq.requirements_report(channels=143, fsky_list=1.0)
+    assert one == rq.requirements_report(channels="143", fsky_list=(1.0,))
+    assert [r["freq_ghz"] for r in one["pointing"]] == [143]
