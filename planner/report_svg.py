@@ -127,6 +127,15 @@ def _text_px(text: str, size: float) -> float:
     return 0.6 * size * len(text)
 
 
+def cell_label(v: float) -> str:
+    """A heat-map cell's value as printed in it: fixed decimals, so that 10.01 reads
+    "10.0", not the "10" of three significant digits that looks like an exact count."""
+    a = abs(v)
+    if a >= 1000:
+        return f"{v:.0f}"
+    return f"{v:.1f}" if a >= 1 or a == 0 else f"{v:.2f}"
+
+
 def _num(x: float) -> str:
     return f"{x:.1f}".rstrip("0").rstrip(".")
 
@@ -262,7 +271,7 @@ def heat_pair_svg(
                     svg.text(
                         x0 + (j + 0.5) * cw_px,
                         y0 + PANEL_H - (i + 0.5) * ch_px + 0.35 * size,
-                        f"{v:.3g}",
+                        cell_label(v),
                         size,
                         fill="white" if v < mid else "black",
                     )

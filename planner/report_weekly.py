@@ -64,6 +64,7 @@ def mission_dates(start, days) -> list[str] | None:
 
 def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     fig, ax = plt.subplots(figsize=(10, 4.0))
     weeks = weekly["week"].to_numpy() if "week" in weekly else np.arange(len(weekly))
@@ -103,6 +104,8 @@ def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
         ax.plot(weeks[low], np.full(low.sum(), 0.08), "v", color="#b3261e", ms=6, zorder=6)
     ax.set_ylim(0, max(2.0, float(np.nanmax(total, initial=1.0)) * 1.6))
     ax.set_xlabel("mission week")
+    # weeks are whole numbers: no 0.5-week ticks on a short mission's chart
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("expected usable calibrators")
     ax.set_xlim(weeks.min() - 0.8 if len(weeks) else -1, weeks.max() + 0.8 if len(weeks) else 1)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False, ncol=3, fontsize=9)
@@ -119,6 +122,7 @@ def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
 
 def _fig_phase(weekly: pd.DataFrame) -> bytes | None:
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     cols = phase_columns(weekly)
     if not cols:
@@ -144,6 +148,7 @@ def _fig_phase(weekly: pd.DataFrame) -> bytes | None:
         extent=(w0, w1, lo.min(), hi.max()),
     )
     a2.set_xlabel("mission week")
+    a2.xaxis.set_major_locator(MaxNLocator(integer=True))
     a2.set_ylabel("phase (deg)")
     fig.colorbar(im, ax=a2, label="expected usable / week / bin")
     fig.tight_layout()

@@ -296,7 +296,7 @@ def write_plots(result: SimulationResult, out_dir, prefix: str = "sim_") -> dict
             xticks=[0, 30, 60, 90],
             title=f"SNR {result.snr[i]:g}, rho {result.rho_deg[j0]:g}",
         )
-        if i == 0:
+        if c == 0:  # (the first panel: the y axis is shared)
             a.set_ylabel("spin-axis separation (arcmin)")
     fig.colorbar(cs, ax=axs[0, -1], label="usable (%)")
     fig.suptitle(f"centred pair of each separation; {tag}", fontsize=8)

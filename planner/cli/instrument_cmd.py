@@ -116,9 +116,18 @@ def _print_rich(doc: dict) -> None:
         soft_wrap=True,
         highlight=False,
     )
+    # a row of several channels: each channel's frequency and noise, in detector order
+    chans = {}
+    for d in doc["detectors"]:
+        chans.setdefault(d["freq_ghz"], d["noise_jy"])
+    if len(chans) > 1:
+        freq = " + ".join(f"{f:g}" for f in chans) + " GHz"
+        noise = " / ".join(f"{n:g}" for n in chans.values()) + " Jy/ring (per channel)"
+    else:
+        freq, noise = f"{doc['freq_ghz']:g} GHz", f"{doc['noise_jy']:g} Jy/ring"
     out_console.print(
-        f"freq {doc['freq_ghz']:g} GHz, boresight {doc['boresight_deg']:g} deg, "
-        f"step {doc['step_arcmin']:g}', noise {doc['noise_jy']:g} Jy/ring, "
+        f"freq {freq}, boresight {doc['boresight_deg']:g} deg, "
+        f"step {doc['step_arcmin']:g}', noise {noise}, "
         f"NS_sep {doc['ns_sep_arcmin']:.2f}', outer radius {doc['outer_radius_deg']:.3f} deg, "
         f"hash {doc['hash']}",
         soft_wrap=True,

@@ -202,6 +202,19 @@ def test_instrument_show_names_the_channel_and_its_columns(capsys):
     assert rows["planck-hfi-545"] == "545 GHz" and rows["planck-hfi-857"] == "857 GHz"
 
 
+def test_instrument_show_heads_a_two_channel_row_with_both_channels(capsys):
+    # the header gave the first channel's frequency and noise alone (857 GHz, 0.284 Jy)
+    from planner.cli import main
+
+    inst = Instrument.load("planck-hfi-857-545")
+    freqs, noise = inst.freq_ghz_per_detector, inst.noise_jy_per_detector
+    n545 = float(noise[np.flatnonzero(freqs == 545.0)[0]])
+    assert main(["instrument", "show", "planck-hfi-857-545"]) == 0
+    head = capsys.readouterr().out.splitlines()[2]
+    assert "freq 857 + 545 GHz" in head
+    assert f"noise {inst.noise_jy:g} / {n545:g} Jy/ring (per channel)" in head
+
+
 def test_sweep_plans_on_the_instruments_channel(tmp_path):
     # the A = 0 row of a sweep is the ecliptic plan of the same instrument: same channel
     res = _sweep_outputs(tmp_path)

@@ -453,3 +453,33 @@ def test_heat_grid_equals_pivot_table():
     got = report_sweep._grid(df, "weekly_min")
     np.testing.assert_allclose(got.to_numpy(), ref.to_numpy(), rtol=1e-12, equal_nan=True)
     assert list(got.index) == list(ref.index) and list(got.columns) == list(ref.columns)
+
+
+def test_week_axes_of_a_short_mission_have_whole_weeks(monkeypatch):
+    # matplotlib's default ticks put 0.5, 1.5 ... on a three-week chart: a week is a count
+    from planner import report_weekly
+
+    figs = []
+
+    def keep(fig):
+        figs.append(fig)
+        return b""
+
+    monkeypatch.setattr(report_weekly, "_png", keep)
+    weekly = pd.DataFrame(
+        {
+            "week": [0, 1, 2],
+            "galactic": [3.0, 5.0, 2.0],
+            "extragalactic": [1.0, 0.5, 0.2],
+            "phase_00_45": [2.0, 3.0, 1.0],
+            "phase_45_90": [2.0, 2.5, 1.2],
+        }
+    )
+    report_weekly._fig_weekly(weekly)
+    report_weekly._fig_phase(weekly)
+    week_axes = [figs[0].axes[0], figs[1].axes[1]]
+    for ax in week_axes:
+        ax.figure.canvas.draw()
+        lo, hi = ax.get_xlim()
+        ticks = [t for t in ax.get_xticks() if lo <= t <= hi]
+        assert ticks and all(float(t).is_integer() for t in ticks)

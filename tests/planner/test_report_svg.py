@@ -127,9 +127,27 @@ def test_heat_maps_colour_every_strategy_by_its_value():
     for p in np.unique(sl.phase_deg):
         assert f"{p:g}" in words
     for v in sl.weekly_min:
-        assert f"{v:.3g}" in words
+        assert report_svg.cell_label(v) in words
     assert "rho = 0 deg, requirement 4.4 arcmin" in words
     assert "weekly minimum, n = 2 per year" in words
+
+
+@pytest.mark.parametrize(
+    ("value", "label"),
+    [
+        (10.01, "10.0"),
+        (10.0, "10.0"),
+        (9.96, "10.0"),
+        (123.44, "123.4"),
+        (0.534, "0.53"),
+        (0.0, "0.0"),
+        (1234.6, "1235"),
+        (-2.25, "-2.2"),
+    ],
+)
+def test_cell_labels_keep_their_decimals(value, label):
+    # three significant digits printed 10.01 as "10", read as an exact count
+    assert report_svg.cell_label(value) == label
 
 
 def test_curves_are_the_weekly_totals_on_a_log_axis():

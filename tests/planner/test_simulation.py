@@ -434,3 +434,23 @@ def test_threads_over_rolls_give_the_same_result(inst):
         np.testing.assert_array_equal(one.sums[k], two.sums[k])
     with pytest.raises(InputError, match="workers"):
         run_simulation(inst, st, workers=0)
+
+
+def test_contour_map_labels_its_separation_axis(inst, tmp_path, monkeypatch):
+    # the label went on the panel of SNR node 0, which the default grid does not report
+    import matplotlib.pyplot as plt
+
+    from planner.simulation_outputs import write_plots
+
+    res = run_simulation(inst, small(snr=(5.0, 50.0, 400.0), realisations=4, n_positions=3))
+    assert 0 not in res.report_index()
+    figs, close = [], plt.close
+
+    def keep(fig=None):
+        figs.append(fig)
+        return close(fig)
+
+    monkeypatch.setattr(plt, "close", keep)
+    paths = write_plots(res, tmp_path)
+    contour = figs[list(paths).index("contour")]
+    assert contour.axes[0].get_ylabel() == "spin-axis separation (arcmin)"
