@@ -357,8 +357,11 @@ def pair_rings(P, Z, src, ring, d, target_rad):
     """The pair of each passage: ``(ring2, bracketed)``.
 
     ``ring2`` is the neighbour of ``ring`` across which ``D`` changes sign (``bracketed``;
-    the earlier one when both do) or, for a grazing passage, the neighbour of smaller
-    ``|D|`` (the later one on ties; a neighbour outside the mission is never chosen).
+    when both do, the one of smaller ``|D|``, the earlier on ties) or, for a grazing
+    passage, the neighbour of smaller ``|D|`` (the later one on ties; a neighbour outside
+    the mission is never chosen).  Both neighbours change sign only where ``D`` turns
+    within a ring of the row centre, or where the trajectory jumps: the pair across a jump
+    of the spin axis (degrees between two rings) is not the pair closest to the source.
     """
     K = len(Z)
     Ps = np.take(P, src, axis=0)
@@ -373,7 +376,11 @@ def pair_rings(P, Z, src, ring, d, target_rad):
     bracketed = br_prev | br_next
     with np.errstate(invalid="ignore"):
         closer_next = ~(np.abs(d_next) >= np.abs(d_prev)) & ~np.isnan(d_next)
-    prefer_next = np.where(bracketed, ~br_prev, closer_next)
+    with np.errstate(invalid="ignore"):
+        both_closer_next = np.abs(d_next) < np.abs(d_prev)
+    prefer_next = np.where(
+        bracketed, np.where(br_prev & br_next, both_closer_next, ~br_prev), closer_next
+    )
     return np.where(prefer_next, ring + 1, ring - 1), bracketed
 
 

@@ -592,7 +592,7 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
                 tried.insert(0, base / path)
             found = [t for t in tried if t.is_file()]
             if not found:
-                where = " or ".join(str(t.absolute()) for t in tried)
+                where = " or ".join(dict.fromkeys(str(t.absolute()) for t in tried))
                 raise InputError(f"strategy {spec!r}: file {path} not found (looked for {where})")
             path = found[0]
             mspec = importlib.util.spec_from_file_location(f"_pointcal_user_{path.stem}", path)
@@ -633,8 +633,27 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
                 f"{where}: both class = {data['class']!r} and python = {data['python']!r}; "
                 "expected one of them"
             )
-        base = None if where.startswith(str(PRESET_DIR)) else Path(where).parent
-        return _import_python(str(data["python"]), merged, base)
+        preset = where.startswith(str(PRESET_DIR))
+        for key, value in file_params.items():
+            if isinstance(value, str):
+                # as for the built-in classes: a number written as text is a typo, and user
+                # code would get the text (or silently convert it)
+                raise InputError(
+                    f"{where}: [params] {key} = {value!r} is text; expected a number "
+                    "(without quotes)"
+                )
+        try:
+            obj = _import_python(str(data["python"]), merged, None if preset else Path(where).parent)
+        except InputError as exc:
+            if where in str(exc) or preset:
+                raise
+            raise InputError(f"{where}: {exc}") from None
+        name = str(data.get("name", "") or "") or ("" if preset else Path(where).stem)
+        if name:
+            # the TOML's name (else the file's) labels the outputs: two files of one class
+            # with other parameters must not share reports/<Class>/
+            obj.name = name
+        return obj
     cls_name = str(data.get("class", "")).lower()
     if cls_name not in BUILTIN_CLASSES:
         raise InputError(

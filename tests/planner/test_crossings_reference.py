@@ -360,3 +360,30 @@ def test_ecliptic_pair_order_too_close_to_call_from_f(frac):
     # every constructed root is in a passage, at ring k or k + 1
     at = np.isin(best, np.concatenate([k, k + 1]))
     assert at.sum() >= n
+
+
+def _equator(lon_rad):
+    lon = np.asarray(lon_rad, float)
+    return np.stack([np.cos(lon), np.sin(lon), np.zeros_like(lon)], -1)
+
+
+def test_the_pair_is_the_closer_neighbour_when_both_change_sign():
+    # spin axes 2.5' apart on the equator, a source on it: D_k = (4.4 - k) x step near the
+    # crossing, so D changes sign between rings 4 and 5.  Ring 3 jumps 7 deg ahead (a
+    # precession with a jump): D changes sign towards it too, and the pair across the jump
+    # (7 deg of spin-axis motion) is not the pair of scans closest to the source.
+    step = np.radians(2.5 / 60)
+    target = np.radians(85.0)
+    lon = np.arange(10) * step
+    lon_p = target + 4.4 * step
+    lon[3] = lon_p - target + np.radians(7.0)  # omega_3 = target - 7 deg: D_3 < 0
+    Z, P = _equator(lon), _equator([lon_p])
+    d = np.arccos(np.clip(Z @ P[0], -1, 1)) - target
+    assert d[4] > 0 > d[5] and d[3] < 0 and abs(d[5]) < abs(d[3])
+    ring2, bracketed = passages.pair_rings(P, Z, np.array([0]), np.array([4]), d[[4]], target)
+    assert ring2[0] == 5 and bracketed[0]
+    # without the jump the one sign change decides, as before
+    Z[3] = _equator([3 * step])[0]
+    d = np.arccos(np.clip(Z @ P[0], -1, 1)) - target
+    ring2, bracketed = passages.pair_rings(P, Z, np.array([0]), np.array([4]), d[[4]], target)
+    assert ring2[0] == 5 and bracketed[0]

@@ -245,6 +245,27 @@ def test_toml_python_path_is_found_beside_the_toml(tmp_path, monkeypatch):
         load_strategy(both)
 
 
+def test_a_python_strategy_toml_is_named_and_checked_like_the_others(tmp_path):
+    # its name was the class's: two files of one class with other parameters shared
+    # reports/Polar/ and the second run replaced the first's
+    (tmp_path / "userstrat.py").write_text(USER_CODE)
+    a, b = tmp_path / "tilt_a.toml", tmp_path / "tilt_b.toml"
+    a.write_text('name = "polar-30"\npython = "userstrat.py:Polar"\n[params]\ntilt_deg = 30.0\n')
+    b.write_text('python = "userstrat.py:Polar"\n[params]\ntilt_deg = 60.0\n')
+    sa, sb = load_strategy(a), load_strategy(b)
+    assert (sa.name, sb.name) == ("polar-30", "tilt_b")
+    assert sa.to_dict()["source"]["python"] == "userstrat.py:Polar"
+    assert sa.with_params(tilt_deg=10.0).name == "polar-30"
+    text = tmp_path / "text.toml"
+    text.write_text('python = "userstrat.py:Polar"\n[params]\ntilt_deg = "7.5"\n')
+    with pytest.raises(InputError, match=r"text\.toml: \[params\] tilt_deg = '7\.5' is text"):
+        load_strategy(text)
+    typo = tmp_path / "typo.toml"
+    typo.write_text('python = "userstrat.py:Polar"\n[params]\ntilt = 7.5\n')
+    with pytest.raises(InputError, match=r"typo\.toml: strategy 'Polar': unknown parameter"):
+        load_strategy(typo)
+
+
 @pytest.mark.parametrize(
     "line, needle",
     [
