@@ -616,7 +616,11 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
     if obj is None:
         raise InputError(f"strategy {spec!r}: {mod_name} has no attribute {cls_name!r}")
     source = {"python": spec}
-    if mod_name.endswith(".py"):
+    if not mod_name.endswith(".py"):
+        # a module's own file, when it has one (the code that plans, for provenance and
+        # for the sweep's resume)
+        path = Path(getattr(module, "__file__", None) or "")
+    if path.suffix == ".py" and path.is_file():
         from catalog.atomic import sha256_file
 
         source |= {"file": str(path.absolute()), "sha256": sha256_file(path)}
@@ -643,7 +647,9 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
                     "(without quotes)"
                 )
         try:
-            obj = _import_python(str(data["python"]), merged, None if preset else Path(where).parent)
+            obj = _import_python(
+                str(data["python"]), merged, None if preset else Path(where).parent
+            )
         except InputError as exc:
             if where in str(exc) or preset:
                 raise

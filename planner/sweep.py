@@ -464,10 +464,10 @@ def run_sweep(
         "compute_s": round(t_compute, 3),
         # CPU of this process in that stage (the workers' is on top, unless synchronous)
         "compute_client_cpu_s": round(c_compute, 3),
-        # (none computed, as on a resume of a finished sweep: no rate to report)
-        "strategies_per_s": (
-            round(len(missing) / t_compute, 2) if missing and t_compute > 0 else None
-        ),
+        # distinct strategies computed per second: the A = 0 aliases copy one computation
+        # and would inflate the rate a user sizes a sweep by (none computed, as on a
+        # resume of a finished sweep: no rate to report)
+        "strategies_per_s": (round(len(todo) / t_compute, 2) if todo and t_compute > 0 else None),
     }
 
     paths = {"parts": parts_dir}

@@ -19,7 +19,12 @@ def _num(v) -> str:
     if isinstance(v, (bool, np.bool_)):
         return str(bool(v)).lower()
     if isinstance(v, (int, float, np.integer, np.floating)):
-        return f"{float(v):g}"
+        # short where that is exact, every digit otherwise: a key names one strategy
+        # (six digits made phase 123.4561 and 123.4564 one key, and --resume reused one
+        # for the other)
+        x = float(v)
+        short = f"{x:g}"
+        return short if float(short) == x and "e+" not in short else repr(x)
     return str(v)
 
 
@@ -66,6 +71,11 @@ def _key(strategy, params: dict) -> str:
         if k not in always and k in defaults and _num(defaults[k]) == _num(v):
             continue
         parts.append(f"{k}-{_num(v)}")
+    sha = (getattr(strategy, "source", None) or {}).get("sha256")
+    if sha:
+        # a user's code is part of the strategy: --resume must not reuse a part computed
+        # before the file was edited, and two files of one class name are two strategies
+        parts.append(f"code-{str(sha)[:12]}")
     return _KEY_SAFE.sub("_", "__".join(parts))
 
 

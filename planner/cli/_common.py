@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
+from decimal import Decimal
 
 import numpy as np
 from rich.console import Console
@@ -82,7 +83,10 @@ def parse_float_list(text: str, name: str) -> list[float]:
                 if n > MAX_LIST_VALUES:
                     too_many = n
                     raise ValueError
-                values.extend(float(a + i * step) for i in range(n))
+                # in decimal: 0:1:0.1 gives 0.3 as typed, not 0.30000000000000004 (the
+                # value labels a sweep's rows and keys its part files)
+                a_dec, step_dec = (Decimal(x.strip()) for x in item.split(":")[::2])
+                values.extend(float(a_dec + i * step_dec) for i in range(n))
             else:
                 values.append(float(item))
                 if not np.isfinite(values[-1]):

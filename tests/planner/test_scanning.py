@@ -363,3 +363,14 @@ def test_start_date_sets_anti_sun_longitude(date, anti_sun_deg):
 def test_bad_start_date():
     with pytest.raises(InputError, match="start"):
         Ecliptic().at_start("not a date")
+
+
+def test_a_module_strategy_records_its_file(tmp_path, monkeypatch):
+    import hashlib
+
+    (tmp_path / "mystrats_file.py").write_text(USER_CODE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    src = load_strategy("mystrats_file:Polar").to_dict()["source"]
+    f = tmp_path / "mystrats_file.py"
+    assert src["python"] == "mystrats_file:Polar" and src["file"] == str(f.absolute())
+    assert src["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest()

@@ -13,7 +13,7 @@ import pytest
 
 from catalog.errors import InputError, ServiceError
 from planner import sweep, sweep_dask, sweep_eval
-from planner.scanning import Sinusoidal
+from planner.scanning import Sinusoidal, load_strategy
 
 # ----------------------------------------------------------------------------------------
 # Small, analytic stand-ins for the crossing finder and the weekly counter. They are
@@ -127,6 +127,34 @@ def test_keys_unique_and_file_safe():
     keys = [sweep.strategy_key(s) for s in sweep.sinusoidal_grid([0, 2.5], [1, 4], [0, 30])]
     assert len(set(keys)) == len(keys)
     assert all(k.replace("_", "").replace("-", "").replace(".", "").isalnum() for k in keys)
+
+
+def test_keys_tell_close_values_apart_and_stay_short_where_exact():
+    # six digits made phase 123.4561 and 123.4564 one key: --resume reused one for the other
+    keys = [
+        sweep.strategy_key(s)
+        for s in sweep.sinusoidal_grid([5.0], [1.0], [123.4561, 123.4564, 10000000, 10000040])
+    ]
+    assert len(set(keys)) == 4
+    for k, p in zip(keys, [123.4561, 123.4564, 10000000, 10000040], strict=True):
+        assert float(k.rsplit("phase_deg-", 1)[1]) == p  # the key holds the value itself
+    assert sweep.strategy_key(Sinusoidal(2.5, 1.0, 30.0)).endswith("periods-1__phase_deg-30")
+
+
+def test_a_python_strategys_code_is_part_of_its_key(tmp_path):
+    code = "import numpy as np\nclass W:\n    def __init__(self, a_deg=2.0):\n"
+    code += "        self.a = a_deg\n    def spin_axis(self, t):\n"
+    code += "        t = np.asarray(t, float)\n        lon = 0.0172 * t\n"
+    code += "        return np.stack([np.cos(lon), np.sin(lon), 0 * t], -1)\n"
+    f = tmp_path / "w.py"
+    f.write_text(code)
+    before = sweep.strategy_key(load_strategy(f"{f}:W"))
+    f.write_text(code + "# edited: another trajectory\n")
+    after = sweep.strategy_key(load_strategy(f"{f}:W"))
+    assert before != after and before.startswith("W__") and "__code-" in before
+    (tmp_path / "alt").mkdir()
+    (tmp_path / "alt" / "w.py").write_text(code)  # the same code elsewhere: the same key
+    assert sweep.strategy_key(load_strategy(f"{tmp_path / 'alt' / 'w.py'}:W")) == before
 
 
 def test_rows_match_independent_computation(tmp_path):
@@ -561,6 +589,10 @@ def test_amplitude_zero_aliases_computed_once(tmp_path, monkeypatch):
     res = run(tmp_path, strategies=strategies, report=False)
     assert len(list(calls.iterdir())) == 1 + 4  # one A=0 computation, four A=5
     assert res.n_computed == 8 and res.summary["n_crossing_computations"] == 5
+    # the rate counts the five computations, not the eight rows they fill
+    assert res.summary["strategies_per_s"] == pytest.approx(
+        5 / res.summary["compute_s"], rel=0.01, abs=0.005
+    )
     t = res.table
     a0 = t[t.amplitude_deg == 0.0]
     assert len(a0) == 4 * len(RHOS) * len(REQS) and a0.strategy_key.nunique() == 4
