@@ -138,7 +138,7 @@ def _jy_factor(raw: _Raw, col: str, expected: str = "Jy or a flux density unit")
 def _missing_error(raw: _Raw, missing: list[str], kind: str) -> InputError:
     return InputError(
         f"{raw.label}: missing required column(s) {'; '.join(missing)} (expected an {kind} "
-        "table with VizieR, IRSA or pointcal column names; see docs/ingest.md)"
+        "table with VizieR, IRSA or pointcal column names)"
     )
 
 
@@ -189,11 +189,82 @@ def _b1950(raw: _Raw):
 
 
 def _radec_columns(raw: _Raw, ra_c: str, dec_c: str, epoch: str):
-    """Right ascension and declination in degrees from two numeric columns, range-checked."""
-    ra = _numeric(raw, ra_c, f"{epoch} right ascension in degrees")
-    dec = _numeric(raw, dec_c, f"{epoch} declination in degrees")
+    """Right ascension and declination in degrees, range-checked.
+
+    Each column is decimal (in its unit: degrees when it has none, radians, hours ...
+    converted) or sexagesimal text (``00 02 43.56`` / ``+18 59 24.4``, RA in hours, as
+    VizieR's default output)."""
+    ra = _angle_deg(raw, ra_c, f"{epoch} right ascension", hours=True)
+    dec = _angle_deg(raw, dec_c, f"{epoch} declination", hours=False)
     _check_radec(raw, ra_c, ra, dec_c, dec)
     return ra, dec
+
+
+#: Units of a right ascension in hours (astropy reads ``h`` as the hour of time).
+_HOUR_UNITS = {"h", "hr", "hour", "hours", "hourangle"}
+_SEXAGESIMAL = re.compile(r"^\s*[+-]?\d+(?:\.\d*)?(?:[\s:hd°]+\d+(?:\.\d*)?){1,2}[\s'\"ms]*$")
+
+
+def _angle_deg(raw: _Raw, col: str, what: str, *, hours: bool) -> np.ndarray:
+    """A position column in degrees: decimal in the column's unit, or sexagesimal text."""
+    s = raw.df[col]
+    if not pd.api.types.is_numeric_dtype(s.dtype):
+        text = _as_str(s)
+        first = text[text != ""]
+        if len(first) and _SEXAGESIMAL.match(first.iloc[0]) and not _is_number(first.iloc[0]):
+            return _sexagesimal_deg(raw, col, text, what, hours)
+    unit = raw.unit(col)
+    vals = _numeric(raw, col, f"{what} in degrees (or in the column's angle unit)")
+    if unit.lower() in ("", "deg", "degree", "degrees"):
+        return vals
+    if hours and unit.lower() in _HOUR_UNITS:
+        return vals * 15.0
+    import astropy.units as u
+
+    try:
+        factor = float(u.Unit(unit).to(u.deg))
+    except Exception:
+        raise InputError(
+            f"{raw.label}: column {col} has unit {unit!r} (expected an angle unit such as "
+            f"deg or rad{', or h' if hours else ''})"
+        ) from None
+    return vals * factor
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def _sexagesimal_deg(raw: _Raw, col: str, text: pd.Series, what: str, hours: bool):
+    """``[+-]D M S`` text (separators spaces, ':' or h/d m s marks) in degrees, vectorised."""
+    body = text.str.strip()
+    neg = body.str.startswith("-").to_numpy()
+    parts = body.str.lstrip("+-").str.split(r"[\s:hdms°'\"]+", regex=True, expand=True)
+    parts = parts.replace("", None)
+    vals = np.zeros(len(text))
+    scale = 1.0
+    ok = (body != "").to_numpy().copy()
+    for j in range(min(parts.shape[1], 3)):
+        num = pd.to_numeric(parts[j], errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
+        # the first field must be there; any field there must be a number
+        ok &= np.isfinite(num) | (j > 0 and parts[j].isna().to_numpy(dtype=bool))
+        vals += np.nan_to_num(num) * scale
+        scale /= 60.0
+    if parts.shape[1] > 3:
+        ok &= parts[3].isna().to_numpy(dtype=bool)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise InputError(
+            f"{raw.label}: row {i + 1}, column {col}: {text.iloc[i]!r} is not a position "
+            f"(expected {what} in decimal degrees or sexagesimal "
+            f"{'hours (HH MM SS.s)' if hours else 'degrees (+DD MM SS)'})"
+        )
+    vals = np.where(neg, -vals, vals)
+    return vals * 15.0 if hours else vals
 
 
 def _check_radec(raw: _Raw, ra_c: str, ra: np.ndarray, dec_c: str, dec: np.ndarray) -> None:

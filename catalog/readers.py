@@ -216,6 +216,46 @@ def _leading_comments(p: Path, max_lines: int = 50) -> str:
     return " ".join(lines)
 
 
+_DASHES = re.compile(r"^-*$")
+
+
+def _vizier_text_header(p: Path, sep: str) -> tuple[list[int], dict[str, str]]:
+    """The lines a VizieR text download puts under its header: ``(skip, units)``.
+
+    VizieR's tab-separated (and CSV) downloads follow the column names with a line of
+    units and a line of dashes (``deg``, ``Jy`` ...; ``-------``); neither is data.
+    ``skip`` holds their line numbers (0-based, for ``pandas.read_csv(skiprows=...)``),
+    ``units`` the unit of each column named on the units line.  A plain table gives
+    ``([], {})``.
+    """
+    import gzip
+
+    opener = gzip.open if p.suffix.lower() == ".gz" else open
+    lines: list[tuple[int, str]] = []
+    with contextlib.suppress(OSError, UnicodeDecodeError), opener(p, "rt", errors="replace") as f:
+        for i, line in enumerate(f):
+            if line.startswith("#") or not line.strip():
+                continue
+            lines.append((i, line.rstrip("\r\n")))
+            if len(lines) == 3:
+                break
+    if len(lines) < 2:
+        return [], {}
+    names = [c.strip() for c in lines[0][1].split(sep)]
+
+    def dashes(line: str) -> bool:
+        cells = [c.strip() for c in line.split(sep)]
+        return len(cells) == len(names) and all(_DASHES.match(c) for c in cells)
+
+    if dashes(lines[1][1]):
+        return [lines[1][0]], {}
+    if len(lines) == 3 and dashes(lines[2][1]):
+        cells = [c.strip() for c in lines[1][1].split(sep)]
+        if len(cells) == len(names):
+            return [lines[1][0], lines[2][0]], {n: u for n, u in zip(names, cells) if u}
+    return [], {}
+
+
 def _read_any(path) -> _Raw:
     """Read a local table of any supported format into a :class:`_Raw`."""
     p = Path(path)
@@ -252,9 +292,11 @@ def _read_any(path) -> _Raw:
         if ext in (".csv", ".tsv"):
             from catalog.checks import sniff_text_table
 
-            sniff_text_table(p, sep="," if ext == ".csv" else "\t")
-            df = pd.read_csv(p, comment="#", sep="," if ext == ".csv" else "\t", low_memory=False)
-            return _Raw(df, {}, {"comments": _leading_comments(p)}, str(p))
+            sep = "," if ext == ".csv" else "\t"
+            sniff_text_table(p, sep=sep)
+            skip, units = _vizier_text_header(p, sep)
+            df = pd.read_csv(p, comment="#", sep=sep, low_memory=False, skiprows=skip)
+            return _Raw(df, units, {"comments": _leading_comments(p)}, str(p))
         if ext in (".parquet", ".pq"):
             df = pd.read_parquet(p)
             meta = {str(k).lower(): v for k, v in dict(df.attrs).items()}

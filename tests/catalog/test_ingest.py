@@ -887,3 +887,67 @@ def test_cli_pscz_that_matches_nothing(tmp_path, capsys):
     assert rc != 0
     assert f"PSCz file {z}: none of its 1 rows matches" in err
     assert not out.exists() or not any(out.iterdir())
+
+
+# ------------------------------------------------------------- position units and forms
+@pytest.mark.parametrize(
+    ("unit", "scale", "suffix"),
+    [("rad", np.pi / 180.0, ".fits"), ("arcmin", 60.0, ".vot"), ("15deg", 1 / 15.0, ".vot")],
+)
+def test_positions_in_another_angle_unit_are_converted(tmp_path, unit, scale, suffix):
+    # a position column in radians (or hours, 15 deg) was read as degrees, without a word
+    ref = load_psc(PSC_VOT)
+    t = _vizier_table()
+    for c in ("_RAJ2000", "_DEJ2000"):
+        t[c] = np.asarray(t[c], float) * scale
+        t[c].unit = unit
+    p = tmp_path / f"psc{suffix}"
+    t.write(p, format="votable" if suffix == ".vot" else None)
+    got = load_psc(p)
+    np.testing.assert_allclose(got["ra_deg"], ref["ra_deg"], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got["dec_deg"], ref["dec_deg"], rtol=0, atol=1e-9)
+    t["_RAJ2000"].unit = "mag"
+    t.write(p, format="votable" if suffix == ".vot" else None, overwrite=True)
+    with pytest.raises(InputError, match=r"column _RAJ2000 has unit 'mag' \(expected an angle"):
+        load_psc(p)
+
+
+def _sexagesimal(deg: np.ndarray, hours: bool) -> list[str]:
+    # written here from the definition (not with the reader's parser)
+    out = []
+    for v in np.asarray(deg, float) / (15.0 if hours else 1.0):
+        sign = "-" if v < 0 else ("" if hours else "+")
+        a = abs(v)
+        d = int(a)
+        m = int((a - d) * 60)
+        s = (a - d - m / 60) * 3600
+        out.append(f"{sign}{d:02d} {m:02d} {s:07.4f}")
+    return out
+
+
+def test_a_vizier_tsv_download_with_units_and_sexagesimal_positions(tmp_path):
+    # VizieR's tab-separated download: '#' lines, the names, a units line, a dashes line;
+    # its web output gives J2000 positions in sexagesimal (RA in hours)
+    ref = load_psc(PSC_VOT)
+    df = _vizier_table().to_pandas()
+    df["_RAJ2000"] = _sexagesimal(df["_RAJ2000"], hours=True)
+    df["_DEJ2000"] = _sexagesimal(df["_DEJ2000"], hours=False)
+    units = {"_RAJ2000": "h:m:s", "_DEJ2000": "d:m:s"}
+    units |= {c: "Jy" for c in df.columns if c.startswith("Fnu_")}
+    lines = ["#RESOURCE=yCat_2125", "#Table II_125_main:", "\t".join(df.columns)]
+    lines.append("\t".join(units.get(c, "") for c in df.columns))
+    lines.append("\t".join("-" * max(len(c), 3) for c in df.columns))
+    lines += ["\t".join("" if pd.isna(v) else str(v) for v in row) for row in df.itertuples(False)]
+    p = tmp_path / "psc.tsv"
+    p.write_text("\n".join(lines) + "\n")
+    got = load_psc(p)
+    assert len(got) == len(ref)
+    # the text's 4 decimals of a second of time are 1.5e-3 arcsec
+    np.testing.assert_allclose(got["ra_deg"], ref["ra_deg"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got["dec_deg"], ref["dec_deg"], rtol=0, atol=1e-6)
+    for b in BANDS:
+        np.testing.assert_allclose(got[f"fnu_{b}"], ref[f"fnu_{b}"], rtol=1e-12)
+    bad = p.read_text().replace(df["_DEJ2000"].iloc[1], "+18 xx 24", 1)
+    p.write_text(bad)
+    with pytest.raises(InputError, match=r"row 2, column _DEJ2000: '\+18 xx 24' is not a position"):
+        load_psc(p)
