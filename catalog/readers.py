@@ -252,7 +252,9 @@ def _vizier_text_header(p: Path, sep: str) -> tuple[list[int], dict[str, str]]:
     if len(lines) == 3 and dashes(lines[2][1]):
         cells = [c.strip() for c in lines[1][1].split(sep)]
         if len(cells) == len(names):
-            return [lines[1][0], lines[2][0]], {n: u for n, u in zip(names, cells) if u}
+            return [lines[1][0], lines[2][0]], {
+                n: u for n, u in zip(names, cells, strict=True) if u
+            }
     return [], {}
 
 
