@@ -248,6 +248,25 @@ def summarise(
 
 
 # -- inputs ---------------------------------------------------------------------------------
+def catalog_frame(catalog) -> tuple[pd.DataFrame, str | None]:
+    """A catalogue argument as a checked DataFrame, and the file it came from.
+
+    ``catalog`` is a file path (:func:`load_catalog`), a pandas DataFrame or an astropy
+    Table; a frame or table gets the checks a file gets, on a copy (the caller's frame is
+    not changed, and its rows keep the caller's numbering).
+    """
+    if isinstance(catalog, str | os.PathLike):
+        return load_catalog(catalog), str(catalog)
+    from catalog.checks import as_frame, check_calibrator_values  # noqa: PLC0415
+
+    given = as_frame(catalog, "catalog")
+    path = given.attrs.get("path")
+    out = given.copy()
+    out.attrs = dict(given.attrs)
+    check_calibrator_values(out, f"catalogue DataFrame{f' (from {path})' if path else ''}")
+    return out, path
+
+
 def load_catalog(path) -> pd.DataFrame:
     """Read a calibrator catalogue file (Parquet, CSV, FITS, VOTable).
 
@@ -471,20 +490,7 @@ def plan_weekly(
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)
 
-    path = None
-    if isinstance(catalog, str | os.PathLike):
-        path = str(catalog)
-        catalog = load_catalog(catalog)
-    else:
-        # a frame (or astropy Table) gets the checks a file gets, on a copy: the caller's
-        # frame is not changed, and its rows are named as the caller numbers them
-        from catalog.checks import as_frame, check_calibrator_values  # noqa: PLC0415
-
-        given = as_frame(catalog, "catalog")
-        path = given.attrs.get("path")
-        catalog = given.copy()
-        catalog.attrs = dict(given.attrs)
-        check_calibrator_values(catalog, f"catalogue DataFrame{f' (from {path})' if path else ''}")
+    catalog, path = catalog_frame(catalog)
     # every cheap check before a model is loaded or built
     _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
     model = _resolve_model(

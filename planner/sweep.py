@@ -272,9 +272,10 @@ def run_sweep(
 
     Parameters
     ----------
-    catalog : DataFrame
+    catalog : DataFrame, astropy Table or path
         The calibrator catalogue (``attrs["sky"]`` or ``provenance["sky"]`` says whether it
-        is synthetic; the instrument's channel sets the flux column used).
+        is synthetic; the instrument's channel sets the flux column used); a file is read
+        and a frame checked as :func:`planner.availability.plan_weekly` does.
     strategies : sequence of ScanningStrategy
         E.g. :func:`sinusoidal_grid`. Keys (:func:`strategy_key`) must be unique.
     instrument : Instrument
@@ -347,6 +348,15 @@ def run_sweep(
         complete_weeks(mission_days), (len(rho_deg_list), len(requirement_list), n_weeks)
     )
 
+    from planner import channels as _channels
+    from planner.availability import catalog_frame
+    from planner.instrument import as_instrument
+
+    # a path, a DataFrame or an astropy Table, checked as plan_weekly checks it
+    catalog, path = catalog_frame(catalog)
+    instrument = as_instrument(instrument) if isinstance(instrument, str) else instrument
+    if crossings_fn is None and weekly_fn is None:
+        _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
     catalog = usable_sources(catalog, instrument, model)
     out = ensure_writable_dir(out_dir)
     parts_dir = ensure_writable_dir(out / "parts")

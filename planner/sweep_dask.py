@@ -19,7 +19,7 @@ import uuid
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 
-from catalog.errors import InputError, ServiceError, UsageError
+from catalog.errors import InputError, PointcalError, ServiceError, UsageError
 
 #: Seconds allowed to reach an existing scheduler before giving up with ServiceError.
 CONNECT_TIMEOUT_S = 5
@@ -102,13 +102,21 @@ def connect(scheduler=None, *, n_workers: int | None = None):
             )
         return Client(cluster), cluster
     addr = str(scheduler)
-    host_port = addr.split("://", 1)[-1]
+    scheme, sep, host_port = addr.rpartition("://")
     host, _, port = host_port.rpartition(":")
     if not host or not port.isdigit():
         raise UsageError(
             f"--scheduler {addr!r}: expected a Dask scheduler address tcp://HOST:PORT (or "
             "HOST:PORT), or 'synchronous'"
         )
+    if sep and scheme != "tcp":
+        raise UsageError(
+            f"--scheduler {addr!r}: the {scheme}:// protocol needs security settings this "
+            "option cannot carry; expected tcp://HOST:PORT (from Python, pass a connected "
+            "distributed.Client as scheduler)"
+        )
+    if not 1 <= int(port) <= 65535:
+        raise UsageError(f"--scheduler {addr!r}: port {port} out of range (expected 1-65535)")
     _probe_scheduler(addr)
     # Client's timeout covers the TCP connect but not the handshake: a listener that never
     # answers (not a Dask scheduler) would hang forever. Connect in a daemon thread and
@@ -373,6 +381,16 @@ def run_batches(
         _quiet_dask()
         if isinstance(exc, KeyboardInterrupt) and cluster is not None:
             _kill_local_workers(cluster)  # Ctrl-C: stop now, not after their tasks finish
+        if _is_cluster_failure(exc):
+            # the cluster, not pointcal, failed (no workers, a worker gone, the link lost):
+            # a service error, and what finished is kept for --resume
+            where = "local Dask cluster" if cluster is not None else f"Dask scheduler {scheduler}"
+            msg = (str(exc).strip().splitlines() or [""])[0][:200]
+            raise ServiceError(
+                f"{where} failed during the sweep ({type(exc).__name__}: {msg}); the "
+                "finished strategies are kept in the part files: run the same command with "
+                "--resume once the cluster has workers"
+            ) from None
         raise
     finally:
         with contextlib.suppress(Exception):
@@ -381,6 +399,19 @@ def run_batches(
         with contextlib.suppress(Exception):
             if cluster is not None:
                 cluster.close(timeout=3)
+
+
+def _is_cluster_failure(exc: BaseException) -> bool:
+    """A failure of the Dask cluster itself (not of the code it runs)."""
+    from concurrent.futures import CancelledError
+
+    from distributed.comm.core import CommClosedError
+    from distributed.scheduler import KilledWorker
+
+    if isinstance(exc, PointcalError):
+        return False
+    # (TimeoutError: "No valid workers found" when scattering to a scheduler without any)
+    return isinstance(exc, CancelledError | KilledWorker | CommClosedError | TimeoutError)
 
 
 def _is_client(obj) -> bool:

@@ -24,6 +24,7 @@ from catalog.errors import (
     EXIT_OUTPUT,
     EXIT_RESOURCE,
     EXIT_TERMINATED,
+    Interrupted,
     PointcalError,
 )
 from planner.cli import _help
@@ -159,6 +160,10 @@ def _fail(exc: BaseException) -> int:
         traceback.print_exception(exc, file=sys.stderr)
     if isinstance(exc, PointcalError):
         _say(str(exc))
+        if isinstance(exc, Interrupted) and _TERMINATED["on"]:
+            # a command's own interruption message (a sweep's, with its --resume hint)
+            # after SIGTERM: a batch system's time limit is not a user's Ctrl-C
+            return EXIT_TERMINATED
         return int(exc.exit_code)
     if _is_interrupt(exc):
         return _interrupted()

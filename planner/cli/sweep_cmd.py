@@ -6,11 +6,24 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError, Interrupted
+from catalog.errors import InputError, Interrupted, PointcalError
 
 
 class SweepInterrupted(Interrupted):
     """Ctrl-C during a sweep: finished strategies are kept for ``--resume``."""
+
+
+def _remove_if_only_manifest(parts: Path, out: Path | None) -> None:
+    """Remove ``parts`` when it holds the manifest alone, then ``out`` (the folder the run
+    created, None when it was there before) if that left it empty."""
+    import contextlib
+
+    with contextlib.suppress(OSError):
+        if parts.is_dir() and {p.name for p in parts.iterdir()} <= {"manifest.json"}:
+            (parts / "manifest.json").unlink(missing_ok=True)
+            parts.rmdir()
+        if out is not None and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()
 
 
 def add_sweep(plan_app: typer.Typer) -> None:
@@ -131,6 +144,7 @@ def add_sweep(plan_app: typer.Typer) -> None:
             from planner.sweep import connect
 
             client, _ = connect(scheduler)
+        out_existed = out.exists()
         try:
             # Every cheap check (catalogue, columns, instrument, model file) before the
             # progress display starts: a bad input is one clean error line.
@@ -162,6 +176,14 @@ def add_sweep(plan_app: typer.Typer) -> None:
                     n_workers=workers,
                     provenance=prov,
                 )
+        except PointcalError:
+            # a failed sweep (its cluster lost, a bad input met on the way) with nothing
+            # finished leaves no folder of a manifest alone
+            from planner.sweep import finished_strategies
+
+            if finished_strategies(out / "parts") == 0:
+                _remove_if_only_manifest(out / "parts", None if out_existed else out)
+            raise
         except KeyboardInterrupt:
             # A PointcalError, not the KeyboardInterrupt itself: the CLI root then prints
             # this one line and exits 130 (typer would turn Ctrl-C into exit status 0).
@@ -169,6 +191,12 @@ def add_sweep(plan_app: typer.Typer) -> None:
             from planner.sweep import finished_strategies
 
             n = finished_strategies(parts)
+            if n == 0:
+                # nothing to resume from: no folder of a manifest alone is left behind
+                _remove_if_only_manifest(parts, None if out_existed else out)
+                raise SweepInterrupted(
+                    "sweep interrupted before any strategy finished; nothing was saved"
+                ) from None
             raise SweepInterrupted(
                 f"sweep interrupted: {n} finished strategies are saved in {parts}; run the "
                 "same command with --resume to continue"

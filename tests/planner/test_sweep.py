@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from catalog.errors import InputError, ServiceError
+from catalog.errors import InputError, ServiceError, UsageError
 from planner import sweep, sweep_dask, sweep_eval
 from planner.scanning import Sinusoidal, load_strategy
 
@@ -398,6 +398,52 @@ def test_silent_scheduler_times_out_as_a_service_error(tmp_path, monkeypatch):
             run(tmp_path, scheduler=addr)
         assert time.perf_counter() - t0 < 20
     assert not (tmp_path / "out" / "sweep.parquet").exists()
+
+
+@pytest.mark.parametrize(
+    ("addr", "needle"),
+    [
+        ("tls://127.0.0.1:8786", "tls:// protocol needs security settings"),
+        ("tcp://127.0.0.1:99999", "port 99999 out of range"),
+    ],
+)
+def test_scheduler_addresses_the_option_cannot_use_are_usage_errors(addr, needle):
+    # tls:// crashed inside distributed (TypeError, exit 1); a port above 65535 was exit 4
+    with pytest.raises(UsageError, match=needle):
+        sweep_dask.connect(addr)
+
+
+def test_a_scheduler_without_workers_is_a_service_error(tmp_path):
+    from distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=0, processes=False, protocol="tcp", dashboard_address=None
+    ) as cluster:
+        with pytest.raises(ServiceError, match=r"failed during the sweep .*--resume"):
+            run(tmp_path, scheduler=cluster.scheduler_address)
+
+
+def test_cluster_failures_are_told_from_failures_of_the_code():
+    from distributed.client import FutureCancelledError
+    from distributed.scheduler import KilledWorker
+
+    assert sweep_dask._is_cluster_failure(FutureCancelledError("k", "already forgotten"))
+    assert sweep_dask._is_cluster_failure(KilledWorker("task", "worker", 3))
+    assert not sweep_dask._is_cluster_failure(ValueError("a bug in the sweep"))
+    assert not sweep_dask._is_cluster_failure(InputError("bad input"))
+
+
+def test_a_terminated_sweep_exits_143_not_130(capsys):
+    from planner.cli import root
+    from planner.cli.sweep_cmd import SweepInterrupted
+
+    root._TERMINATED["on"] = True
+    try:
+        assert root._fail(SweepInterrupted("sweep interrupted: 3 finished")) == 143
+    finally:
+        root._TERMINATED["on"] = False
+    assert root._fail(SweepInterrupted("sweep interrupted: 3 finished")) == 130
+    assert "3 finished" in capsys.readouterr().err
 
 
 def test_local_cluster_two_workers(tmp_path, monkeypatch):
@@ -1198,3 +1244,26 @@ def test_table_write_failure_beside_the_report_is_raised(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         run(tmp_path, report=True)
     assert not (tmp_path / "out" / "sweep_weekly.parquet").exists()
+
+
+def test_run_sweep_takes_a_path_or_an_astropy_table_as_plan_weekly_does(cli_inputs, tmp_path):
+    # a path gave AttributeError ('str' has no attribute 'columns'), a Table another one
+    from astropy.table import Table
+
+    from planner import usability
+    from planner.availability import load_catalog, plan_weekly
+
+    cat_path, model_path = cli_inputs
+    model = usability.UsabilityModel.load(model_path)
+    strategies = sweep.sinusoidal_grid([5.0], [1.0], [0.0])
+    kw = dict(rho_deg_list=[0.0], requirement_list=[4.4], scheduler="synchronous", report=False)
+    by_path = sweep.run_sweep(
+        str(cat_path), strategies, "planck-hfi-857", model, out_dir=tmp_path / "a", **kw
+    )
+    table = Table.from_pandas(load_catalog(cat_path))
+    by_table = sweep.run_sweep(
+        table, strategies, "planck-hfi-857", model, out_dir=tmp_path / "b", **kw
+    )
+    ref = plan_weekly(cat_path, strategies[0], "planck-hfi-857", model, rho_deg=0.0)
+    for res in (by_path, by_table):
+        assert float(res.table["total"].iloc[0]) == pytest.approx(ref.summary["total"], rel=1e-12)
