@@ -62,7 +62,9 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
         raise OutputError(f"output folder {p}: exists and is not a folder")
     if not os.access(p, os.W_OK | os.X_OK):
         raise OutputError(f"output folder {p}: not writable")
-    s = _owner(p)
+    # (also in a folder whose files land at once, e.g. a run's catalogue: a folder the
+    # run made and left empty is removed when the run fails; its files stay)
+    s = _owner(p, creating=True)
     if s is not None:
         s._created.extend(created)
     return p
@@ -102,13 +104,21 @@ def _missing_ancestors(p: Path) -> list[Path]:
     return out
 
 
-def _owner(target: Path) -> OutputSet | None:
-    """The innermost active output set whose folder holds ``target``."""
+def _owner(target: Path, *, creating: bool = False) -> OutputSet | None:
+    """The innermost active output set whose folder holds ``target``.
+
+    None for a target in one of the set's ``immediate`` folders (written in place), unless
+    ``creating``: a folder made there is still the set's to remove if the run fails.
+    """
     t = target.absolute()
     with _active_lock:
         for s in reversed(_active):
             if s.out == t or s.out in t.parents:
-                if s.immediate and any(d == t or d in t.parents for d in s.immediate):
+                if (
+                    not creating
+                    and s.immediate
+                    and any(d == t or d in t.parents for d in s.immediate)
+                ):
                     return None
                 return s
     return None

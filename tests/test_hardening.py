@@ -647,6 +647,23 @@ def test_a_folder_read_back_during_the_run_is_locked_but_not_deferred(tmp_path):
     assert (reports / "run.json").is_file()
 
 
+def test_a_failed_run_removes_the_empty_folders_it_made_in_a_folder_written_in_place(tmp_path):
+    # Ctrl-C in `pointcal run` before its catalogue was written left an empty catalogs/
+    reports, cats = tmp_path / "reports", tmp_path / "cats"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic.output_set(reports), atomic.output_set(cats, defer=False):
+            atomic.ensure_writable_dir(cats)
+            atomic.ensure_writable_dir(reports)
+            raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    # a file written in place stays (a whole catalogue set), and so does its folder
+    with pytest.raises(KeyboardInterrupt):
+        with atomic.output_set(cats, defer=False):
+            atomic.atomic_write_text(atomic.ensure_writable_dir(cats) / "calibrators.csv", "x")
+            raise KeyboardInterrupt
+    assert (cats / "calibrators.csv").read_text() == "x"
+
+
 def test_leftovers_of_a_killed_run_are_cleaned(tmp_path):
     out = tmp_path / "o"
     out.mkdir()
