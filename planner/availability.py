@@ -522,6 +522,7 @@ def plan_weekly(
         xc, model, rho_deg=rho_deg, requirement_arcmin=requirement_arcmin, mission_days=mission_days
     )
     model_settings_hash = getattr(model, "settings_hash", None)
+    beyond, widest_arcmin = _beyond_simulated_gap(xc, model)
     from catalog.provenance import galaxy_sed_model, version_info  # noqa: PLC0415
 
     provenance = {
@@ -554,6 +555,9 @@ def plan_weekly(
             "n_sources_used": int(len(cat)),
             "n_dropped_no_flux": int((~has_flux).sum()),
             "n_passages": int(len(xc)),
+            # passages whose scan gap is wider than the model simulated (P_use extrapolated)
+            "n_passages_beyond_simulated_gap": beyond,
+            "widest_simulated_gap_arcmin": widest_arcmin,
             "n_rings": int(xc.attrs.get("n_rings", 0)),
             "n_weeks": int(len(weekly)),
             "reach_arcmin": xc.attrs.get("reach_arcmin"),
@@ -574,6 +578,33 @@ def plan_weekly(
         channel=channel,
     )
     return WeeklyResult(weekly=weekly, crossings=xc, summary=summary, provenance=provenance)
+
+
+def _beyond_simulated_gap(xc: pd.DataFrame, model) -> tuple[int | None, float | None]:
+    """How many passages have a cross-scan gap ``step |cos psi|`` wider than the model's
+    widest simulated one, and that gap (arcmin); ``(None, None)`` for a model without
+    a gap axis (e.g. a test double)."""
+    ratio = getattr(model, "widest_gap_ratio", None)
+    s0 = getattr(model, "step_arcmin", None)
+    if ratio is None or s0 is None or not len(xc):
+        return (None, None) if ratio is None or s0 is None else (0, float(ratio) * float(s0))
+    g = model.gap_ratio(xc["phase_deg"].to_numpy(float), xc["step_arcmin"].to_numpy(float))
+    return int(np.count_nonzero(g > float(ratio) * (1 + 1e-9))), float(ratio) * float(s0)
+
+
+def beyond_gap_warning(result) -> str | None:
+    """A warning line when more than 1 % of a plan's passages have a scan gap wider than
+    its usability model simulated, else None."""
+    st = result.provenance.get("settings", {})
+    n, total = st.get("n_passages_beyond_simulated_gap"), st.get("n_passages") or 0
+    if not n or n <= 0.01 * total:
+        return None
+    return (
+        f"{n:,} of {total:,} passages ({100 * n / total:.0f} %) have a scan gap wider than "
+        f"the usability model simulated ({st['widest_simulated_gap_arcmin']:.2f}'): their "
+        "P_use is extrapolated (towards 0); check the strategy's step (ring_hours x drift "
+        "rate) against the instrument's step_arcmin"
+    )
 
 
 def _channel_noise(instrument) -> dict:

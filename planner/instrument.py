@@ -197,6 +197,12 @@ class Instrument:
                 "expected degrees (Planck: 85)"
             )
         step = _positive(data.get("step_arcmin", 2.5), f"{where}: field 'step_arcmin' (arcmin)")
+        if step < 0.1:
+            # a step of a few arcsec per ring would take decades to cover the sky
+            raise InputError(
+                f"{where}: field 'step_arcmin' = {step} looks like degrees; expected arcmin "
+                f"(Planck: 2.5; {step} deg is {step * 60:g}')"
+            )
         description = data.get("description", "")
         if not isinstance(description, str):
             raise InputError(f"{where}: field 'description' must be a string")
@@ -443,7 +449,8 @@ def _parse_detector(d, i: int, where: str) -> Detector:
     if unknown:
         raise InputError(
             f"{at}: unknown field(s) {', '.join(sorted(unknown))} (expected name, "
-            "phi_uv_deg + theta_uv_deg or u_arcmin + v_arcmin, fwhm_arcmin)"
+            "phi_uv_deg + theta_uv_deg or u_arcmin + v_arcmin, fwhm_arcmin, and optionally "
+            "noise_jy, freq_ghz)"
         )
     has_polar = "phi_uv_deg" in d or "theta_uv_deg" in d
     has_cart = "u_arcmin" in d or "v_arcmin" in d
@@ -490,10 +497,11 @@ def _parse_detector(d, i: int, where: str) -> Detector:
         raise InputError(
             f"{at}: field 'fwhm_arcmin' = {fwhm} looks like degrees; expected arcmin (e.g. 4.3)"
         )
-    if fwhm > 600.0:
+    if fwhm > 120.0:
+        # (the widest beam of a Planck-like survey is ~1 deg: LFI 30 GHz 33', WMAP K 53')
         raise InputError(
-            f"{at}: field 'fwhm_arcmin' = {fwhm} is over 10 degrees; expected arcmin "
-            "(did you give arcsec?)"
+            f"{at}: field 'fwhm_arcmin' = {fwhm} is over 2 degrees; expected arcmin "
+            f"(did you give arcsec? {fwhm} arcsec is {fwhm / 60:g}')"
         )
     noise = d.get("noise_jy")
     if noise is not None:

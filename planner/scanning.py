@@ -24,6 +24,7 @@ longitude and :meth:`ScanningStrategy.at_start` returns the strategy started the
 from __future__ import annotations
 
 import functools
+import math
 import hashlib
 import importlib
 import importlib.util
@@ -291,6 +292,12 @@ class Ecliptic(ScanningStrategy):
                 f"strategy {self.name!r}: rate_deg_per_day={rate_deg_per_day:g}; expected a "
                 "non-zero drift rate of at most 360 deg/day in size (the anti-Sun rate is "
                 "~0.9856)"
+            )
+        if abs(abs(rate_deg_per_day) - math.radians(ANTI_SUN_RATE_DEG_PER_DAY)) < 3e-4:
+            raise InputError(
+                f"strategy {self.name!r}: rate_deg_per_day={rate_deg_per_day:g} is the anti-Sun "
+                f"rate in radians per day; expected degrees per day "
+                f"({ANTI_SUN_RATE_DEG_PER_DAY:.4f})"
             )
         super().__init__(
             start_lon_deg=start_lon_deg, rate_deg_per_day=rate_deg_per_day, ring_hours=ring_hours

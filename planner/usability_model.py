@@ -543,6 +543,12 @@ class UsabilityModel:
         state.pop("_interpolators", None)
         return state
 
+    @property
+    def widest_gap_ratio(self) -> float:
+        """The widest simulated gap, as a ratio to ``step_arcmin``: wider gaps (a longer
+        ring, a faster drift) get an extrapolated ``P_use`` (see :meth:`__call__`)."""
+        return float(np.max(self._gap_axis))
+
     def gap_ratio(self, psi_deg, step_arcmin) -> np.ndarray:
         """Cross-scan gap of a crossing over the model's widest gap: ``(s/s0) |cos psi|``."""
         ratio = np.asarray(step_arcmin, float) / self.step_arcmin

@@ -124,6 +124,7 @@ def weekly(
         load_model_announced,
         print_json,
         progress,
+        usage_errors,
     )
     from planner.instrument import Instrument
 
@@ -135,7 +136,8 @@ def weekly(
     strat = _strategy_from_options(strategy, amplitude_deg, periods, phase_deg, force)
     # cheap checks first: the usability model may take a while to build
     check_plan(mission_days, strat.ring_hours, 0, what="plan weekly")
-    strat.ring_times_days(mission_days)
+    with usage_errors():  # a mission shorter than two rings: --mission-days is out of range
+        strat.ring_times_days(mission_days)
     if galactic_spread not in availability.GALACTIC_SPREAD_MODES:
         raise InputError(
             f"--galactic-spread / galactic_spread: {galactic_spread!r}; expected one of "
@@ -178,6 +180,11 @@ def weekly(
         p.update(task, completed=max(len(cat), 1))
         paths = availability.write_weekly_outputs(result, out_dir, report=not no_report)
     s = result.summary
+    gap_warning = availability.beyond_gap_warning(result)
+    if gap_warning:
+        from planner.cli._common import err_console
+
+        err_console.print(f"[bold yellow]warning: {gap_warning}[/]", highlight=False)
     if json_out:
         print_json(s)
         return

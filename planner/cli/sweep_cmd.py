@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from catalog.errors import InputError, Interrupted, PointcalError
+from catalog.errors import Interrupted, PointcalError, UsageError
 
 
 class SweepInterrupted(Interrupted):
@@ -117,7 +117,7 @@ def add_sweep(plan_app: typer.Typer) -> None:
             lo_open=True,
         )
         if strategy != "sinusoidal":
-            raise InputError(
+            raise UsageError(
                 f"--strategy {strategy!r}: the sweep grid is defined for 'sinusoidal' "
                 "(amplitude x periods x phase); expected --strategy sinusoidal"
             )

@@ -285,6 +285,26 @@ def quick_model(inst, tmp_path_factory):
     )
 
 
+def test_passages_wider_than_the_model_simulated_are_counted_and_warned(inst, quick_model):
+    # a 6-hour ring (or a drift rate given in the wrong unit) makes 15' steps: the model's
+    # P_use there is extrapolated, which the plan said nowhere
+    from planner.scanning import Ecliptic
+
+    cat = _catalog(400, seed=9)
+    nominal = av.plan_weekly(cat, Ecliptic(), inst, quick_model, rho_deg=0.0)
+    st = nominal.provenance["settings"]
+    assert st["n_passages_beyond_simulated_gap"] == 0 and av.beyond_gap_warning(nominal) is None
+    widest = st["widest_simulated_gap_arcmin"]
+    assert widest == pytest.approx(quick_model.widest_gap_ratio * quick_model.step_arcmin)
+    long = av.plan_weekly(cat, Ecliptic(ring_hours=6.0), inst, quick_model, rho_deg=0.0)
+    x = long.crossings
+    gap = x["step_arcmin"].to_numpy() * np.abs(np.cos(np.radians(x["phase_deg"].to_numpy())))
+    n = int(np.count_nonzero(gap > widest * (1 + 1e-9)))
+    assert n > 0.5 * len(x)  # most of them: the step is 6 x 2.46'
+    assert long.provenance["settings"]["n_passages_beyond_simulated_gap"] == n
+    assert f"{n:,} of {len(x):,} passages" in av.beyond_gap_warning(long)
+
+
 def test_real_usability_model_end_to_end(inst, quick_model):
     cat = _catalog(2000, seed=9)
     res = av.plan_weekly(cat, Sinusoidal(10, 4, 0), inst, quick_model, rho_deg=1.0)

@@ -241,6 +241,19 @@ def test_unknown_preset_lists_known():
         ),
         (lambda t: t.replace('["b", "d"]', '["b", "x"]'), ["unknown detector 'x'"]),
         (lambda t: t.replace("boresight_deg = 85.0", "boresight_deg = 1.4835"), ["radians"]),
+        # a 5' beam written in arcsec, a 2.46' step written in degrees: accepted before
+        (
+            lambda t: t.replace("fwhm_arcmin = 5.0", "fwhm_arcmin = 300.0", 1),
+            ["fwhm_arcmin", "over 2 degrees", "arcsec", "5'"],
+        ),
+        (
+            lambda t: t.replace("step_arcmin = 2.5", "step_arcmin = 0.041"),
+            ["step_arcmin", "looks like degrees", "2.46'"],
+        ),
+        (
+            lambda t: t.replace("fwhm_arcmin = 5.0", "fwhm_arcmn = 5.0", 1),
+            ["unknown field", "fwhm_arcmn", "noise_jy, freq_ghz"],
+        ),
         (lambda t: t.replace("noise_jy = 0.284", 'noise_jy = "low"'), ["noise_jy", "number"]),
         (lambda t: t.replace("step_arcmin", "step_arcmn"), ["unknown field", "step_arcmn"]),
         (lambda t: t.replace('"b"\nu_arcmin', '"a"\nu_arcmin'), ["duplicate detector"]),

@@ -166,6 +166,16 @@ def test_plan_weekly_bad_input(tmp_path, capsys, fake_model, catalog_file, args,
     assert not (tmp_path / "o").exists()  # no partial output, not even the folder
 
 
+@pytest.mark.parametrize("days", ["-1", "0.05"])
+def test_a_mission_too_short_is_a_usage_error_like_a_negative_one(
+    tmp_path, capsys, fake_model, catalog_file, days
+):
+    # 0.05 d (fewer than two rings) was exit 4 (input) where -1 is exit 2 (usage)
+    rc = main(["plan", "weekly", "--catalog", str(catalog_file), "--out", str(tmp_path / "o"),
+               "--no-report", "--mission-days", days])  # fmt: skip
+    assert rc == 2 and "mission_days" in capsys.readouterr().err
+
+
 def test_plan_weekly_force_allows_large_amplitude(tmp_path, capsys, fake_model, catalog_file):
     rc = main(
         [

@@ -123,6 +123,15 @@ def test_amplitude_above_ten_refused_citing_solar_panels():
     assert lat.max() == pytest.approx(12.0, abs=0.01)
 
 
+def test_a_drift_rate_in_radians_per_day_is_refused():
+    # 0.0172 rad/day is the anti-Sun rate: read as deg/day the axis moved 6 deg a year
+    with pytest.raises(InputError, match=r"radians per day; expected degrees per day \(0\.9856\)"):
+        Ecliptic(rate_deg_per_day=0.0172)
+    with pytest.raises(InputError, match="radians per day"):
+        Sinusoidal(5.0, 1.0, 0.0, rate_deg_per_day=-0.01720)
+    assert Ecliptic(rate_deg_per_day=0.05).params["rate_deg_per_day"] == 0.05  # a slow drift
+
+
 def test_unknown_strategy_lists_valid_ones():
     with pytest.raises(InputError) as e:
         load_strategy("spiral")
