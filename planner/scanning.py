@@ -24,12 +24,12 @@ longitude and :meth:`ScanningStrategy.at_start` returns the strategy started the
 from __future__ import annotations
 
 import functools
-import math
 import hashlib
 import importlib
 import importlib.util
 import inspect
 import json
+import math
 import tomllib
 from pathlib import Path
 from typing import Any, ClassVar
