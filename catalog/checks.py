@@ -130,11 +130,12 @@ def _row_error(where: str, df: pd.DataFrame, bad: np.ndarray, col: str, expected
 
 def refuse_repeated_names(names: pd.Series, where: str, column: str) -> None:
     """Raise :class:`InputError` when a source name appears more than once (the first
-    such name and up to five of its rows are named)."""
+    such name and up to five of its rows are named: the series' index, 0-based, is the
+    row, so a subset of a table keeps its rows' numbers)."""
     dup = names.duplicated(keep=False).to_numpy()
     if dup.any():
         first = names[dup].iloc[0]
-        rows = np.flatnonzero((names == first).to_numpy())[:5] + 1
+        rows = np.asarray(names.index[(names == first).to_numpy()])[:5] + 1
         raise InputError(
             f"{where}: column {column}: {first!r} appears in rows "
             f"{', '.join(map(str, rows))}; expected each source once"
@@ -258,7 +259,7 @@ def check_calibrator_values(df: pd.DataFrame, where: str) -> None:
         if not (cls == df["class"].to_numpy()).all():
             df["class"] = cls
     if "name" in df.columns:
-        refuse_repeated_names(df["name"].astype(str), where, "name")
+        refuse_repeated_names(df["name"].astype(str).reset_index(drop=True), where, "name")
     ranges = {
         "ra_deg": (0.0, 360.0),
         "dec_deg": (-90.0, 90.0),

@@ -485,6 +485,8 @@ def normalise_pscz(raw: _Raw, *, sky: str = "local", source: str | None = None) 
         iras_c = raw.find(("name",))
     if id_c is not None:
         ids = _as_str(raw.df[id_c])
+        # two rows of one galaxy would tag two PSC sources with its id
+        refuse_repeated_names(ids[ids != ""], raw.label, id_c)
         ids = ids.where(ids != "", "row" + pd.Series(np.arange(1, n + 1)).astype(str))
     else:
         # No identifier column: number the rows so every galaxy still has an id.

@@ -29,7 +29,14 @@ class _Raw:
         self.label = label  # the file, as named in error messages
         self._lower = {}
         for c in self.df.columns:
-            self._lower.setdefault(str(c).strip().lower(), c)
+            key = str(c).strip().lower()
+            if key in self._lower:
+                # Fnu_60 and fnu_60: which one is meant cannot be told
+                raise InputError(
+                    f"{label}: columns {self._lower[key]!r} and {c!r} differ only in letter "
+                    "case; expected one column of each name (names are matched in any case)"
+                )
+            self._lower[key] = c
 
     def find(self, aliases) -> str | None:
         for a in aliases:

@@ -951,3 +951,24 @@ def test_a_vizier_tsv_download_with_units_and_sexagesimal_positions(tmp_path):
     p.write_text(bad)
     with pytest.raises(InputError, match=r"row 2, column _DEJ2000: '\+18 xx 24' is not a position"):
         load_psc(p)
+
+
+def test_a_pscz_id_twice_and_a_column_name_twice_in_other_case_are_refused(tmp_path):
+    # a PSCz galaxy on two rows tagged two PSC sources with one id; Fnu_60 and fnu_60 were
+    # silently "first match wins"
+    from catalog.ingest import load_pscz
+
+    t = Table.read(FIX / "vii_221_pscz.vot", format="votable")
+    id_col = next(c for c in t.colnames if c.lower() in ("pscz", "pscz_id", "ident", "id"))
+    t[id_col] = t[id_col].astype(str)
+    t[id_col][2] = t[id_col][0]
+    p = tmp_path / "pscz.vot"
+    t.write(p, format="votable")
+    with pytest.raises(InputError, match=rf"column {id_col}: .* appears in rows 1, 3; expected"):
+        load_pscz(p)
+    df = _vizier_table().to_pandas()
+    df["fnu_60"] = df["Fnu_60"] * 2
+    q = tmp_path / "psc.csv"
+    df.to_csv(q, index=False)
+    with pytest.raises(InputError, match="columns 'Fnu_60' and 'fnu_60' differ only in letter"):
+        load_psc(q)
