@@ -99,6 +99,20 @@ def _register_all() -> None:
         reproduce_cmd,
     ):
         mod.register(app)
+    _one_line_short_helps(app)
+
+
+def _one_line_short_helps(typer_app: typer.Typer) -> None:
+    """Each command's line in a command list: the first paragraph of its docstring on one
+    line (the list kept the docstring's own line breaks: "HFI channel (Knox's" / "formula")."""
+    import inspect
+
+    for info in typer_app.registered_commands:
+        doc = info.help or inspect.getdoc(info.callback) or ""
+        if info.short_help is None and doc:
+            info.short_help = " ".join(doc.split("\n\n", 1)[0].split())
+    for group in typer_app.registered_groups:
+        _one_line_short_helps(group.typer_instance)
 
 
 _register_all()

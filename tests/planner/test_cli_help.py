@@ -39,6 +39,19 @@ def test_help_has_no_emoji_and_no_value_placeholder_on_flags(path):
     assert "<bool>" not in out
 
 
+def test_a_command_list_gives_each_command_one_unbroken_sentence():
+    # the docstrings' own line breaks showed: "HFI channel (Knox's" / "formula, bins of 50"
+    for path in all_commands():
+        cmd = typer.main.get_command(app)
+        for name in path:
+            cmd = cmd.commands[name]
+        for name, sub in getattr(cmd, "commands", {}).items():
+            assert "\n" not in (sub.short_help or ""), (path, name)
+    out = help_text([])
+    line = next(x for x in out.splitlines() if "requirements" in x)
+    assert "(Knox's formula, bins of 50" in line
+
+
 def test_range_syntax_is_printed_literally():
     assert "FROM:TO:STEP" in help_text(["plan", "sweep"])
     assert "FROM:TO:STEP" in help_text(["instrument", "show"])
