@@ -58,9 +58,10 @@ SOURCES_PER_CHUNK_YEAR = 1 << 15
 #: Sources per chunk of the ecliptic closed form.
 ECLIPTIC_CHUNK = 1 << 16
 #: Raised with any change to which passages are found or how they are described (2: the
-#: passages cut by the mission's edge without their pair are left out); a sweep's part
+#: passages cut by the mission's edge without their pair are left out; 3: where ``D``
+#: changes sign towards both neighbours, the pair is the closer one); a sweep's part
 #: files made by other crossing code are then not reused by ``--resume``.
-CROSSINGS_VERSION = 2
+CROSSINGS_VERSION = 3
 #: Catalogue columns the planner needs besides the planned channel's flux
 #: (:func:`planner.channels.flux_columns`: ``s857_jy`` for 857 GHz, ``s545_jy`` for 545).
 REQUIRED_COLUMNS = ("name", "class", "ra_deg", "dec_deg")

@@ -64,9 +64,13 @@ def _ring_scan_with_pairs(P, Z, target_rad, reach_rad, **kw):
     ring2 = np.empty_like(ring)
     bracketed = np.zeros(len(src), bool)
     for i in range(len(src)):  # one passage at a time: the definition, not the vector code
-        if d_prev[i] * d[i] <= 0:
+        prev_br, next_br = d_prev[i] * d[i] <= 0, d_next[i] * d[i] <= 0
+        if prev_br and next_br:  # D changes sign to both: the closer scan (earlier on ties)
+            later = abs(d_next[i]) < abs(d_prev[i])
+            ring2[i], bracketed[i] = ring[i] + (1 if later else -1), True
+        elif prev_br:
             ring2[i], bracketed[i] = ring[i] - 1, True
-        elif d_next[i] * d[i] <= 0:
+        elif next_br:
             ring2[i], bracketed[i] = ring[i] + 1, True
         elif np.isnan(d_next[i]) or (not np.isnan(d_prev[i]) and abs(d_prev[i]) <= abs(d_next[i])):
             ring2[i] = ring[i] - 1
