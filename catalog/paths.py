@@ -11,18 +11,25 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 
 def shared_data_dir() -> Path | None:
-    """Return the optional validation-data folder, or None when there is none.
+    """Return the optional validation-data folder named by ``POINTCAL_SHARED_DATA``, or
+    None when the variable is unset or names no folder.
 
-    ``POINTCAL_SHARED_DATA`` overrides the location. The data is read in place and never
-    copied into the repository.
+    The data is read in place and never copied into the repository.  The tool looks
+    nowhere else: where it is installed, or where it runs, says nothing about such a
+    folder (the test suite and the developers' scripts point the variable at the
+    checkout's neighbour themselves).
     """
     env = os.environ.get("POINTCAL_SHARED_DATA")
-    candidates = [Path(env)] if env else []
-    candidates += [REPO_ROOT.parent / "shared" / "data", Path.cwd().parent / "shared" / "data"]
-    for c in candidates:
-        if c.is_dir():
-            return c
+    if env and Path(env).is_dir():
+        return Path(env)
     return None
+
+
+def development_shared_data() -> Path | None:
+    """The validation data beside a development checkout (``../shared/data``), or None:
+    for the test suite, benchmarks and scripts only, never the tool itself."""
+    p = REPO_ROOT.parent / "shared" / "data"
+    return p if p.is_dir() else None
 
 
 def shared_file(*parts: str) -> Path | None:

@@ -20,6 +20,7 @@ every H-ATLAS galaxy is held out).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -44,6 +45,12 @@ def main(argv=None) -> int:
     ap.add_argument("--draws", type=int, default=20000)
     ap.add_argument("--seed", type=int, default=12)
     args = ap.parse_args(argv)
+    if args.data is None and not os.environ.get("POINTCAL_SHARED_DATA"):
+        from catalog.paths import development_shared_data
+
+        dev = development_shared_data()  # (a developer's checkout: the data beside it)
+        if dev is not None:
+            os.environ["POINTCAL_SHARED_DATA"] = str(dev)
     path, _ = validation_data.resolve("hatlas", args.data, download=False)
     ha = V.load_hatlas(path)
     _, paper_plots = V._paper_rows(ha, band=False)

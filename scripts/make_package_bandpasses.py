@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from catalog.paths import shared_data_dir
+from catalog.paths import development_shared_data, shared_data_dir
 
 OUT = Path(__file__).resolve().parent.parent / "catalog" / "data" / "bandpasses"
 #: Bands taken from ChrisFit's Transmissions.dat: IRAS for the colour correction of the
@@ -24,7 +24,7 @@ TRANSMISSION_BANDS = ("IRAS_12", "IRAS_25", "IRAS_60", "IRAS_100",
 
 
 def main() -> int:
-    root = shared_data_dir()
+    root = shared_data_dir() or development_shared_data()
     if root is None:
         print("validation data not found: set POINTCAL_SHARED_DATA", file=sys.stderr)
         return 1

@@ -2,9 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
-from catalog.paths import shared_data_dir
+from catalog.paths import development_shared_data, shared_data_dir
+
+
+def pytest_configure(config):  # noqa: ARG001 - pytest's hook signature
+    # the tool reads validation data only where POINTCAL_SHARED_DATA says; the suite of a
+    # development checkout points it at the data beside the checkout
+    if not os.environ.get("POINTCAL_SHARED_DATA"):
+        dev = development_shared_data()
+        if dev is not None:
+            os.environ["POINTCAL_SHARED_DATA"] = str(dev)
 
 
 @pytest.fixture(autouse=True)

@@ -31,3 +31,19 @@ def test_every_data_file_is_package_data():
     assert (REPO / "catalog" / "data" / "bandpasses" / "SOURCE.md") in {
         p for pat in globs["catalog"] for p in (REPO / "catalog").glob(pat)
     }
+
+
+def test_the_tool_reads_validation_data_only_where_the_variable_says(tmp_path, monkeypatch):
+    # it looked beside the checkout and beside the current folder (../shared/data) too:
+    # run-time code that knew the development machine's layout
+    from catalog import paths
+
+    (tmp_path / "work" / "shared" / "data").mkdir(parents=True)
+    (tmp_path / "work" / "run").mkdir()
+    monkeypatch.chdir(tmp_path / "work" / "run")  # ../shared/data exists here
+    monkeypatch.delenv("POINTCAL_SHARED_DATA", raising=False)
+    assert paths.shared_data_dir() is None
+    monkeypatch.setenv("POINTCAL_SHARED_DATA", str(tmp_path / "work" / "shared" / "data"))
+    assert paths.shared_data_dir() == tmp_path / "work" / "shared" / "data"
+    monkeypatch.setenv("POINTCAL_SHARED_DATA", str(tmp_path / "nowhere"))
+    assert paths.shared_data_dir() is None
