@@ -78,9 +78,19 @@ def _get(obj, name, default=None):
     return getattr(obj, name, default)
 
 
-def _png(fig) -> bytes:
+#: The mark of a figure made from the synthetic sky (a figure copied into another
+#: document keeps it; the page's banner does not travel with it).
+SYNTHETIC_MARK = "SYNTHETIC SKY"
+
+
+def _png(fig, synthetic: bool = False) -> bytes:
     import matplotlib.pyplot as plt
 
+    if synthetic:
+        fig.text(
+            0.005, 0.995, SYNTHETIC_MARK, color="#b3261e", fontsize=9, fontweight="bold",
+            ha="left", va="top",
+        )  # fmt: skip
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=96, bbox_inches="tight")
     plt.close(fig)
@@ -150,6 +160,37 @@ def _page(title: str, subtitle: str, body: str, synthetic: bool) -> str:
         f"<footer>Written by pointcal on {stamp}. Self-contained page: every image is "
         "inline, nothing is loaded from elsewhere.</footer></main></body></html>\n"
     )
+
+
+def strategy_text(strategy) -> str:
+    """A strategy as a report names it: its name and the parameters that set it apart
+    (a built-in class's defaults left out; e.g. ``sinusoidal (amplitude_deg 7.5, periods
+    2, phase_deg 30)``).
+
+    Examples
+    --------
+    >>> strategy_text({"name": "ecliptic", "params": {"start_lon_deg": 0.0}})
+    'ecliptic'
+    >>> strategy_text({"name": "sinusoidal", "params": {"amplitude_deg": 7.5, "periods": 2.0,
+    ...                "phase_deg": 30.0, "force": False}})
+    'sinusoidal (amplitude_deg 7.5, periods 2, phase_deg 30)'
+    """
+    if not isinstance(strategy, Mapping):
+        return str(strategy)
+    from planner.scanning import BUILTIN_CLASSES  # noqa: PLC0415
+
+    name = str(strategy.get("name", "strategy"))
+    cls = BUILTIN_CLASSES.get(str(strategy.get("class", name)))
+    defaults = dict(getattr(cls, "PARAMS", {}) or {})
+    always = ("amplitude_deg", "periods", "phase_deg") if cls is not None else ()
+    shown = []
+    for k, v in (strategy.get("params") or {}).items():
+        if k == "force" or (k not in always and k in defaults and defaults[k] == v):
+            continue
+        shown.append(
+            f"{k} {v:g}" if isinstance(v, int | float) and not isinstance(v, bool) else f"{k} {v}"
+        )
+    return f"{name} ({', '.join(shown)})" if shown else name
 
 
 def _is_synthetic(*dicts) -> bool:

@@ -183,6 +183,17 @@ class _Svg:
         return (head + "".join(self.parts) + "</svg>").encode("utf-8")
 
 
+def with_mark(doc: bytes, text: str) -> bytes:
+    """``doc`` (an SVG document of this module) with ``text`` in bold red at its top-left
+    corner: the synthetic-sky mark a figure keeps when copied out of its page."""
+    head, sep, rest = doc.partition(b"/>")  # the background rect closes the head
+    mark = (
+        f'<text x="4" y="13" font-size="11" font-weight="bold" fill="#b3261e">'
+        f"{html.escape(text)}</text>"
+    ).encode()
+    return head + sep + mark + rest
+
+
 # --------------------------------------------------------------------------------------
 # heat maps
 # --------------------------------------------------------------------------------------

@@ -171,6 +171,13 @@ def _fig_curves(
     )
 
 
+def _marked(svg: bytes, synthetic: bool) -> bytes:
+    from planner.report_html import SYNTHETIC_MARK
+    from planner.report_svg import with_mark
+
+    return with_mark(svg, SYNTHETIC_MARK) if synthetic else svg
+
+
 def _strategy_label(row) -> str:
     parts = [str(row.get("strategy", ""))]
     for k, unit in (("amplitude_deg", "A"), ("periods", "n"), ("phase_deg", "phi")):
@@ -202,6 +209,7 @@ def render_sweep_report(
         & np.isclose(sweep_df["requirement_arcmin"].to_numpy(float), req)
     ]
     n_strat = int(sweep_df["strategy_key"].nunique()) if "strategy_key" in sweep_df else len(sl)
+    n_distinct = len(distinct_strategies(sl))  # (what the statistics across strategies count)
     subtitle = html.escape(
         f"{n_strat} strategies x {sweep_df['rho_deg'].nunique()} roll angles x "
         f"{sweep_df['requirement_arcmin'].nunique()} requirements; rankings at rho = "
@@ -235,8 +243,9 @@ def render_sweep_report(
         )
     body.append("<h2>Across strategies</h2>")
     body.append(
-        "<p>For each roll angle and requirement: the minimum, maximum and average over all "
-        "strategies of the <b>weekly minimum</b> and of the <b>weekly average</b> number of "
+        "<p>For each roll angle and requirement: the minimum, maximum and average over the "
+        f"{_fmt(n_distinct)} distinct strategies (the A = 0 grid points, all the ecliptic, "
+        "once) of the <b>weekly minimum</b> and of the <b>weekly average</b> number of "
         "usable calibrators.</p>"
     )
     body.append(
@@ -292,7 +301,7 @@ def render_sweep_report(
             sub = {c: v[at] for c, v in cols.items()}
             wmin = sub["weekly_min"][np.isfinite(sub["weekly_min"])]
             fig = _figure(
-                _fig_heat_pair(sub, lims, r, q),
+                _marked(_fig_heat_pair(sub, lims, r, q), synthetic),
                 f"heat maps rho={r:g} requirement={q:g}",
                 f"rho = {r:g} deg, requirement {q:g}': weekly minimum (top) and weekly mean "
                 "(bottom) of the expected usable calibrators, one column per n.",
@@ -356,7 +365,7 @@ def render_sweep_report(
         body.append("<h2>Weekly curves of the best and worst strategies</h2>")
         body.append(
             _figure(
-                _fig_curves(curves, labels, kinds),
+                _marked(_fig_curves(curves, labels, kinds), synthetic),
                 "weekly curves",
                 f"Expected usable calibrators per week (total; log scale, so the weekly minima "
                 f"show), rho = {rho:g} deg, requirement {req:g}'. Blue, solid: the "

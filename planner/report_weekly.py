@@ -26,6 +26,7 @@ from planner.report_html import (
     _table,
     kv_html,
     phase_columns,
+    strategy_text,
     usable_map,
 )
 
@@ -62,7 +63,9 @@ def mission_dates(start, days) -> list[str] | None:
     return [str(x)[:10] for x in np.atleast_1d(t.utc.iso)]
 
 
-def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
+def _fig_weekly(
+    weekly: pd.DataFrame, dates: list[str] | None = None, synthetic: bool = False
+) -> bytes:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
@@ -101,14 +104,26 @@ def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
     if "complete" in weekly:  # a partial week is not "a week below one" (as the headline)
         low &= weekly["complete"].to_numpy(bool)
     if low.any():
-        ax.plot(weeks[low], np.full(low.sum(), 0.08), "v", color="#b3261e", ms=6, zorder=6)
+        ax.plot(
+            weeks[low], np.full(low.sum(), 0.08), "v", color="#b3261e", ms=6, zorder=6,
+            label="week below one",
+        )  # fmt: skip
     ax.set_ylim(0, max(2.0, float(np.nanmax(total, initial=1.0)) * 1.6))
     ax.set_xlabel("mission week")
     # weeks are whole numbers: no 0.5-week ticks on a short mission's chart
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("expected usable calibrators")
     ax.set_xlim(weeks.min() - 0.8 if len(weeks) else -1, weeks.max() + 0.8 if len(weeks) else 1)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False, ncol=3, fontsize=9)
+    handles, labels = ax.get_legend_handles_labels()
+    if "complete" in weekly and not weekly["complete"].all():
+        from matplotlib.patches import Patch
+
+        handles.append(Patch(facecolor="#bbbbbb", alpha=0.35, hatch="//", label="partial week"))
+        labels.append("partial week")
+    ax.legend(
+        handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.14), frameon=False,
+        ncol=len(handles), fontsize=9,
+    )  # fmt: skip
     ax.grid(axis="y", alpha=0.3, which="both")
     if dates is not None and len(weeks):
         step = max(1, int(round(len(weeks) / 6)))
@@ -117,10 +132,10 @@ def _fig_weekly(weekly: pd.DataFrame, dates: list[str] | None = None) -> bytes:
         top.set_xticks(ticks)
         top.set_xticklabels([dates[int(i)] for i in range(0, len(weeks), step)], fontsize=8)
         top.set_xlabel("week starting (UTC)", fontsize=9)
-    return _png(fig)
+    return _png(fig, synthetic)
 
 
-def _fig_phase(weekly: pd.DataFrame) -> bytes | None:
+def _fig_phase(weekly: pd.DataFrame, synthetic: bool = False) -> bytes | None:
     import matplotlib.pyplot as plt
     from matplotlib.ticker import MaxNLocator
 
@@ -152,7 +167,7 @@ def _fig_phase(weekly: pd.DataFrame) -> bytes | None:
     a2.set_ylabel("phase (deg)")
     fig.colorbar(im, ax=a2, label="expected usable / week / bin")
     fig.tight_layout()
-    return _png(fig)
+    return _png(fig, synthetic)
 
 
 def _snr_values(crossings: pd.DataFrame) -> np.ndarray | None:
@@ -180,7 +195,7 @@ def snr_histogram(crossings: pd.DataFrame, edges) -> tuple[np.ndarray, np.ndarra
     return n.astype(np.int64), w
 
 
-def _fig_snr(crossings: pd.DataFrame, channel: str) -> bytes | None:
+def _fig_snr(crossings: pd.DataFrame, channel: str, synthetic: bool = False) -> bytes | None:
     import matplotlib.pyplot as plt
 
     snr = _snr_values(crossings)
@@ -202,7 +217,7 @@ def _fig_snr(crossings: pd.DataFrame, channel: str) -> bytes | None:
     ax.set_ylabel("passages per bin")
     ax.grid(alpha=0.3, which="both")
     ax.legend(frameon=False, fontsize=9)
-    return _png(fig)
+    return _png(fig, synthetic)
 
 
 def _split_at_wrap(lon_deg: np.ndarray, lat_deg: np.ndarray):
@@ -228,7 +243,7 @@ def _ecliptic_in_galactic(n: int = 721) -> tuple[np.ndarray, np.ndarray]:
     return c.l.deg, c.b.deg
 
 
-def _fig_map(crossings: pd.DataFrame, title: str) -> bytes:
+def _fig_map(crossings: pd.DataFrame, title: str, synthetic: bool = False) -> bytes:
     import healpy as hp
     import matplotlib.pyplot as plt
 
@@ -276,7 +291,7 @@ def _fig_map(crossings: pd.DataFrame, title: str) -> bytes:
         ha="center",
         fontsize=9,
     )
-    return _png(fig)
+    return _png(fig, synthetic)
 
 
 # --------------------------------------------------------------------------------------
@@ -364,10 +379,12 @@ def _week_details(
             flag = f" &mdash; a partial week ({float(w.get('days', 0.0)):.2f} days)"
         else:
             flag = " &mdash; below one" if total < 1.0 else ""
+        n_all = int(w["n_passages"]) if "n_passages" in w and pd.notna(w["n_passages"]) else None
+        of_all = f" of {n_all:,} in all" if n_all is not None else ""
         summary = (
             f"<summary><b>{html.escape(_week_label(week, dates, end_dates))}</b>: "
-            f"{total:.2f} expected usable from {n} calibrator passage{'s' if n != 1 else ''}"
-            f"{flag}</summary>"
+            f"{total:.2f} expected usable from {n:,} passage{'s' if n != 1 else ''} with "
+            f"P_use &gt; 0{of_all}{flag}</summary>"
         )
         if g is None:
             out.append(f"<details>{summary}<p>No usable passage.</p></details>")
@@ -431,7 +448,7 @@ def render_weekly_report(result) -> str:
         below = int((_complete(weekly)["total"].to_numpy(float) < 1.0).sum())
 
     strat = prov.get("strategy", summary.get("strategy")) or {}
-    strat_name = strat.get("name", "strategy") if isinstance(strat, Mapping) else str(strat)
+    strat_text = strategy_text(strat)
     rho = summary.get("rho_deg", prov.get("rho_deg"))
     req = summary.get("requirement_arcmin", prov.get("requirement_arcmin"))
     inst = prov.get("instrument")
@@ -440,7 +457,7 @@ def render_weekly_report(result) -> str:
     )
     when = f"from {dates[0]}" if dates else "from mission day 0 (no start date given)"
     subtitle = html.escape(
-        f"strategy {strat_name}; roll angle rho = {_plain(rho)} deg; roll-error requirement "
+        f"strategy {strat_text}; roll angle rho = {_plain(rho)} deg; roll-error requirement "
         f"{_plain(req)} arcmin; instrument {inst_name or 'unknown'}, channel {channel}; "
         f"{len(weekly)} weeks {when}; sky {prov.get('sky', summary.get('sky', 'unknown'))}"
     )
@@ -456,8 +473,8 @@ def render_weekly_report(result) -> str:
         '<p class="links">Data beside this page: <a href="weekly.csv">weekly.csv</a> '
         "(one row per week) &middot; "
         '<a href="crossings.parquet">crossings.parquet</a> (one row per passage, with its '
-        "SNR and P_use) &middot; <code>summary.json</code> &middot; "
-        "<code>provenance.json</code></p>"
+        'SNR and P_use) &middot; <a href="summary.json">summary.json</a> &middot; '
+        '<a href="provenance.json">provenance.json</a></p>'
     ]
     body.append('<div class="cards">')
     body += [
@@ -465,6 +482,19 @@ def render_weekly_report(result) -> str:
         for k, v in cards
     ]
     body.append("</div>")
+    if len(weekly) and "complete" in weekly and not weekly["complete"].all():
+        part = weekly[~weekly["complete"].astype(bool)]
+        n_full = int(weekly["complete"].astype(bool).sum())
+        body.append(
+            f"<p>The total counts every passage of the mission, the partial week"
+            f"{'s' if len(part) > 1 else ''} included ("
+            + ", ".join(
+                f"week {int(r['week'])}: {float(r.get('days', 0.0)):.2f} days, "
+                f"{float(r['total']):.2f}"
+                for _, r in part.iterrows()
+            )
+            + f"); the weekly minimum, mean and maximum are over the {n_full} complete weeks.</p>"
+        )
 
     rows = []
     for cls in ("galactic", "extragalactic", "total"):
@@ -487,17 +517,19 @@ def render_weekly_report(result) -> str:
     body.append("<h2>Weekly availability</h2>")
     body.append(
         _figure(
-            _fig_weekly(weekly, dates),
+            _fig_weekly(weekly, dates, synthetic),
             "weekly bar chart",
             "Expected number of usable calibrators per week (sum of P_use over the passages "
             "of that week), galactic and extragalactic stacked; the axis is linear below one "
-            "and logarithmic above. Red dashed line: the requirement of one usable calibrator "
+            "and logarithmic above, so on the logarithmic part the two segments' heights are "
+            "not in proportion to their numbers (the table above, weekly.csv and the week "
+            "blocks below give them). Red dashed line: the requirement of one usable calibrator "
             "a week; red triangles: weeks below it. Faded, hatched: a partial week (left out "
             "of the weekly statistics)."
             + (" Top axis: the date each week starts." if dates else ""),
         )
     )
-    ph = _fig_phase(weekly)
+    ph = _fig_phase(weekly, synthetic)
     body.append("<h2>Availability by phase</h2>")
     if ph is not None:
         body.append(
@@ -512,7 +544,7 @@ def render_weekly_report(result) -> str:
     else:
         body.append("<p>No phase-bin columns in the weekly table.</p>")
 
-    snr_png = _fig_snr(crossings, channel)
+    snr_png = _fig_snr(crossings, channel, synthetic)
     body.append("<h2>SNR of the usable passages</h2>")
     if snr_png is not None:
         body.append(
@@ -530,7 +562,9 @@ def render_weekly_report(result) -> str:
     body.append("<h2>Where the usable calibrators are</h2>")
     body.append(
         _figure(
-            _fig_map(crossings, f"usable calibrators, {strat_name} (galactic coordinates)"),
+            _fig_map(
+                crossings, f"usable calibrators, {strat_text} (galactic coordinates)", synthetic
+            ),
             "HEALPix map of usable calibrators",
             f"HEALPix map (NSIDE {MAP_NSIDE}, galactic coordinates, Mollweide, l = 0 at the "
             "centre, longitude increasing to the left, graticule every 60&deg; in l and "

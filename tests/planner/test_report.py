@@ -83,7 +83,12 @@ def test_weekly_report_self_contained_and_decodable(tmp_path):
     # nothing external: no http(s) links, no src other than data: URIs; the only hrefs
     # are the two data files written beside the report
     assert not re.search(r"src\s*=\s*\"(?!data:)", text)
-    assert sorted(set(re.findall(r'href="([^"]*)"', text))) == ["crossings.parquet", "weekly.csv"]
+    assert sorted(set(re.findall(r'href="([^"]*)"', text))) == [
+        "crossings.parquet",
+        "provenance.json",
+        "summary.json",
+        "weekly.csv",
+    ]
     assert "http://" not in text and "https://" not in text
     assert "<script" not in text and "<link" not in text
 
@@ -217,6 +222,15 @@ def test_sweep_report(tmp_path):
             uri = im.get("href")
             assert base64.b64decode(uri.split(",", 1)[1])[:8] == PNG_MAGIC
     assert "SYNTHETIC SKY" in text
+    # each figure carries the mark itself (a copied figure leaves the banner behind)
+    for _, doc in imgs:
+        words = ["".join(t.itertext()) for t in ElementTree.fromstring(doc).iter(f"{SVG}text")]
+        assert "SYNTHETIC SKY" in words
+    # the statistics across strategies say over how many (A = 0 counted once)
+    sl0 = table[(table.rho_deg == 0.0) & (table.requirement_arcmin == 4.4)]
+    a0 = sl0.amplitude_deg == 0  # identical A = 0 rows once (here their numbers differ)
+    n_distinct = int((~a0).sum()) + len(sl0[a0][["weekly_min", "weekly_mean"]].drop_duplicates())
+    assert f"over the {n_distinct} distinct strategies" in text
     # the best strategy at rho=0 (largest weekly minimum) is named in the best table
     sl = table[table.rho_deg == 0.0]
     best = sl.sort_values(["weekly_min", "weekly_mean"], ascending=False).iloc[0]
@@ -461,7 +475,7 @@ def test_week_axes_of_a_short_mission_have_whole_weeks(monkeypatch):
 
     figs = []
 
-    def keep(fig):
+    def keep(fig, synthetic=False):
         figs.append(fig)
         return b""
 
@@ -483,3 +497,42 @@ def test_week_axes_of_a_short_mission_have_whole_weeks(monkeypatch):
         lo, hi = ax.get_xlim()
         ticks = [t for t in ax.get_xticks() if lo <= t <= hi]
         assert ticks and all(float(t).is_integer() for t in ticks)
+
+
+@pytest.mark.parametrize("sky", ["synthetic", "iras"])
+def test_figures_of_a_synthetic_sky_carry_the_mark_themselves(monkeypatch, sky):
+    # the page's banner does not travel with a figure copied into another document
+    from planner import report_html, report_weekly
+
+    marks = []
+    real = report_html._png
+
+    def keep(fig, synthetic=False):
+        marks.append(report_html.SYNTHETIC_MARK in [t.get_text() for t in fig.texts])
+        return real(fig, synthetic)
+
+    monkeypatch.setattr(report_html, "_png", lambda fig, synthetic=False: keep(fig, synthetic))
+    monkeypatch.setattr(report_weekly, "_png", lambda fig, synthetic=False: keep(fig, synthetic))
+    report_weekly.render_weekly_report(fake_weekly_result(sky=sky))
+    assert len(marks) >= 3
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure()
+    real(fig, True)
+    assert report_html.SYNTHETIC_MARK in [t.get_text() for t in fig.texts]
+    assert not any(marks) if sky == "iras" else True
+
+
+def test_a_sinusoidal_report_names_its_parameters():
+    from planner import report_weekly
+    from planner.report_html import strategy_text
+
+    res = fake_weekly_result()
+    strat = {"name": "sinusoidal", "params": {"amplitude_deg": 7.5, "periods": 2.0,
+             "phase_deg": 30.0, "force": False, "start_lon_deg": 0.0, "ring_hours": 1.0}}  # fmt: skip
+    res.summary["strategy"] = res.provenance["strategy"] = strat
+    text = report_weekly.render_weekly_report(res)
+    assert "strategy sinusoidal (amplitude_deg 7.5, periods 2, phase_deg 30);" in text
+    assert strategy_text({"name": "ecliptic", "params": {"ring_hours": 2.0}}) == (
+        "ecliptic (ring_hours 2)"
+    )

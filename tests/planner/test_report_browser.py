@@ -165,7 +165,7 @@ def test_real_weekly_plan_report_in_chromium(tmp_path):
     assert got["details"] == len(res.weekly) == 9 and got["details_open"] == 0
     assert got["closed_height"] == 0 and got["opened_height"] > 20
     # the links point at the data files written beside the page
-    assert got["links"] == ["weekly.csv", "crossings.parquet"]
+    assert got["links"] == ["weekly.csv", "crossings.parquet", "summary.json", "provenance.json"]
     assert all((page.parent / name).is_file() for name in got["links"])
     # provenance as a table: one row per input, settings nested
     assert got["kv_rows"] >= len(res.provenance) + len(res.provenance["settings"])
