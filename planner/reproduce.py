@@ -27,7 +27,7 @@ from typing import Any
 
 from catalog.errors import InputError
 from catalog.provenance import version_info
-from planner.reproduce_compare import NSIGMA, VERDICTS, Table
+from planner.reproduce_compare import NSIGMA, ROW_KINDS, VERDICTS, Table
 from planner.reproduce_sim import reproduction_settings, simulate_summary
 from planner.reproduce_tables import (
     area_tables,
@@ -55,10 +55,19 @@ class Reproduction:
     simulation: Any = None
 
     def verdict_counts(self) -> dict[str, int]:
-        """Rows per verdict over every table."""
+        """Computed rows per verdict over every table (inputs and step checks are
+        shown, not counted: :meth:`kind_counts`)."""
         out = dict.fromkeys(VERDICTS, 0)
         for t in self.tables:
             for k, v in t.verdict_counts().items():
+                out[k] += v
+        return out
+
+    def kind_counts(self) -> dict[str, int]:
+        """Rows per kind (computed, input, step check) over every table."""
+        out = dict.fromkeys(ROW_KINDS, 0)
+        for t in self.tables:
+            for k, v in t.kind_counts().items():
                 out[k] += v
         return out
 
@@ -67,6 +76,8 @@ class Reproduction:
         return {
             "synthetic": self.synthetic,
             "verdict_counts": self.verdict_counts(),
+            # every row's kind: only the computed ones are in verdict_counts
+            "row_kinds": self.kind_counts(),
             "tolerances": {
                 "reproduced": "our value rounded to the digits the study prints equals it",
                 "within_noise": f"|difference| <= {NSIGMA:g} x standard error + half a unit "

@@ -27,6 +27,8 @@ import numpy as np
 
 #: Verdicts, best first.
 VERDICTS = ("reproduced", "within noise", "differs")
+#: What a row is (:attr:`Row.kind`); only "computed" rows are counted in the verdicts.
+ROW_KINDS = ("computed", "input", "step check")
 #: Standard errors allowed for "within noise".
 NSIGMA = 2.0
 
@@ -44,6 +46,25 @@ class Verdict:
 
 def _num_text(x: float, decimals: int) -> str:
     return f"{x:.{max(int(decimals), 0)}f}"
+
+
+def shown_text(x: float, decimals: int) -> str:
+    """``x`` with two decimals more than the study prints, or as many more as it takes
+    for the printed text to round like ``x`` itself (3.74982 to one decimal is 3.7, but
+    its three-decimal text 3.750 would read as 3.8).
+
+    Examples
+    --------
+    >>> shown_text(3.74982, 1), shown_text(0.1698, 2)
+    ('3.7498', '0.1698')
+    """
+    d = max(int(decimals), 0)
+    target = _num_text(round(float(x), d) + 0.0, d)
+    for extra in range(2, 10):
+        text = _num_text(float(x), d + extra)
+        if _num_text(round(float(text), d) + 0.0, d) == target:
+            return text
+    return repr(float(x))
 
 
 def _g(x: float) -> str:
@@ -98,7 +119,7 @@ def compare_value(
     diff = o - pub
     # a little slack for binary floating point at exact half-units (4.45 vs 4.4)
     tol = half * (1.0 + 1e-9) + 1e-12
-    shown = _num_text(o, int(decimals) + 2) if decimals > 0 else _g(o)
+    shown = shown_text(o, int(decimals)) if decimals > 0 else _g(o)
     rounded = _num_text(round(o, int(decimals)) + 0.0, decimals)
     pub_text = _num_text(pub, decimals)
     if abs(diff) <= tol:
@@ -211,6 +232,11 @@ class Row:
     reason: str
     unit: str = ""
     decimals: int | None = None
+    #: "computed" (counted in the headline), or shown beside it: "input" (a value this
+    #: run takes from the study, e.g. the binned-ring noise, and what follows from it
+    #: alone) or "step check" (a published value recomputed again from another of the
+    #: study's own published numbers, which checks one step of the chain)
+    kind: str = "computed"
 
 
 @dataclass
@@ -224,8 +250,14 @@ class Table:
     notes: list[str] = field(default_factory=list)
 
     def verdict_counts(self) -> dict[str, int]:
-        """How many rows got each verdict."""
-        return {v: sum(r.verdict == v for r in self.rows) for v in VERDICTS}
+        """How many computed rows (``kind == "computed"``) got each verdict."""
+        return {
+            v: sum(r.verdict == v and r.kind == "computed" for r in self.rows) for v in VERDICTS
+        }
+
+    def kind_counts(self) -> dict[str, int]:
+        """How many rows of each :data:`ROW_KINDS`."""
+        return {k: sum(r.kind == k for r in self.rows) for k in ROW_KINDS}
 
 
 def make_row(key, published, ours, *, decimals, noise=None, unit="", note="") -> Row:

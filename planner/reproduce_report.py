@@ -13,6 +13,7 @@ from datetime import UTC, datetime
 import numpy as np
 
 from planner import report_html as _report
+from planner.reproduce_compare import shown_text
 
 _VERDICT_CSS = """
 .v-reproduced{background:#d8f0dc;color:#185c27;font-weight:600}
@@ -52,14 +53,35 @@ def _row_cells(r) -> list[str]:
     if isinstance(r.ours, (int, np.integer)) and isinstance(r.published, (int, np.integer)):
         ours_d = 0  # counts: an integer difference
     ours_text = _value_text(r.ours, ours_d)
+    if d is not None and d > 0 and isinstance(r.ours, float) and math.isfinite(r.ours):
+        # as many digits as it takes for the text to round like the value (3.7498, not 3.750)
+        ours_text = shown_text(r.ours, d)
     diff = "–" if r.difference is None else _value_text(r.difference, ours_d)
     if r.difference is not None and r.difference > 0:
         diff = "+" + diff
     noise = "–" if r.noise is None else f"{r.noise:.3g}"
-    return [r.key, _value_text(r.published, d), ours_text, diff, noise, r.verdict, r.reason]
+    verdict = r.verdict if r.kind == "computed" else f"{r.verdict} ({r.kind})"
+    return [
+        r.key, r.unit or "–", _value_text(r.published, d), ours_text, diff, noise, verdict,
+        r.reason,
+    ]  # fmt: skip
 
 
-HEADER = ["value", "published", "ours", "difference", "± sigma", "verdict", "reason"]
+HEADER = ["value", "unit", "published", "ours", "difference", "± sigma", "verdict", "reason"]
+
+
+def kinds_text(rep) -> str:
+    """The headline's note on what its verdicts count."""
+    kc = rep.kind_counts()
+    return (
+        f"The verdicts count the {kc['computed']} published values this run computes. "
+        f"Shown beside them, not counted: {kc['input']} inputs (values taken from the study, "
+        "e.g. the binned-ring noise and the thresholds SNR x noise, or, on the synthetic "
+        "sky, the PSC's row count it is made with) and "
+        f"{kc['step check']} step checks (a published value recomputed from another of the "
+        "study's own published numbers, e.g. the roll requirement from the printed pointing "
+        "requirement)."
+    )
 
 
 def _subtitle(rep) -> str:
@@ -95,6 +117,8 @@ def render_markdown(rep) -> str:
     vc = rep.verdict_counts()
     lines += [
         "Verdicts: " + ", ".join(f"{k} {v}" for k, v in vc.items()) + ".",
+        "",
+        kinds_text(rep),
         "",
         "*reproduced*: our value, rounded to the digits the study prints, equals it; "
         "*within noise*: the difference is within 2 standard errors (Monte Carlo or Poisson) "
@@ -185,8 +209,9 @@ def _html_table(rows) -> str:
         c = [html.escape(x) for x in _row_cells(r)]
         cls = "v-" + r.verdict.replace(" ", "-")
         body.append(
-            f'<tr><td class="l">{c[0]}</td><td>{c[1]}</td><td>{c[2]}</td><td>{c[3]}</td>'
-            f'<td>{c[4]}</td><td class="l {cls}">{c[5]}</td><td class="reason">{c[6]}</td></tr>'
+            f'<tr><td class="l">{c[0]}</td><td class="l">{c[1]}</td><td>{c[2]}</td>'
+            f"<td>{c[3]}</td><td>{c[4]}</td><td>{c[5]}</td>"
+            f'<td class="l {cls}">{c[6]}</td><td class="reason">{c[7]}</td></tr>'
         )
     return f"<table><tr>{th}</tr>{''.join(body)}</table>"
 
@@ -209,6 +234,7 @@ def render_html(rep) -> str:
     parts = [
         f'<p class="sub">{html.escape(p.get("published_reference", ""))}</p>',
         f'<div class="cards">{cards}</div>',
+        f'<p class="note">{html.escape(kinds_text(rep))}</p>',
         '<p class="note"><b>reproduced</b>: our value, rounded to the digits the study '
         "prints, equals it; <b>within noise</b>: the difference is within 2 standard errors "
         "(Monte Carlo or Poisson) plus half a unit of the last printed digit; "

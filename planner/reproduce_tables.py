@@ -77,6 +77,7 @@ def requirement_tables(published: dict, *, cl=None) -> list[Table]:
                     note=_radius_note(p_pub, r_pub, ch.radius_deg, d_p, d_r),
                 )
             )
+            rows_rp[-1].kind = "step check"
     radii = ", ".join(
         f"{c} GHz {get_channel(int(c)).radius_deg:.4f} deg ({get_channel(int(c)).outer_detector})"
         for c in req["channels"]
@@ -150,6 +151,7 @@ def budget_tables(published: dict, *, cl=None) -> list[Table]:
             rows_pub.append(
                 make_row(f"{key} (P = {p_pub:.2f}')", pub, float(from_pub[j]), decimals=d)
             )
+            rows_pub[-1].kind = "step check"
     for j, s in enumerate(sig):
         rows.append(
             make_row(
@@ -203,6 +205,7 @@ def count_tables(published: dict, catalog_df, *, synthetic: bool, sed_model: str
                 unit="Jy",
             )
         )
+        rows_noise[-1].kind = "input"  # the instrument presets take the study's noise
     for ch, vals in published["count_thresholds_jy"].items():
         for s, pub in zip(snrs, vals, strict=True):
             rows_thr.append(
@@ -214,6 +217,7 @@ def count_tables(published: dict, catalog_df, *, synthetic: bool, sed_model: str
                     unit="Jy",
                 )
             )
+            rows_thr[-1].kind = "input"  # SNR x the study's noise
     note = "synthetic sky: a model of the sky, not the IRAS catalogue" if synthetic else ""
     tables = [
         Table(
@@ -299,6 +303,8 @@ def catalogue_table(
                 note=note,
             )
         )
+        if synthetic:
+            rows[-1].kind = "input"  # the synthetic sky is made with that many rows
     rows.append(
         make_row(
             "selected calibrators",
@@ -434,6 +440,7 @@ def area_tables(published: dict, result, catalog_df, *, synthetic: bool) -> list
                 noise=fsig * float(n_pub),
             )
         )
+        rows_v1[-1].kind = "step check"  # (with the study's own source counts)
         n = n_ours.get(float(s), 0)
         pois = poisson_sigma(n_pub, n) if synthetic else 0.0
         rows_v2.append(
@@ -452,7 +459,7 @@ def area_tables(published: dict, result, catalog_df, *, synthetic: bool) -> list
     note = (
         "The published table itself: published N x published area gives "
         + "; ".join(consistency)
-        + f" (printed: {', '.join(f'{v:g}' for v in av['n_available'])})."
+        + f" (printed: {', '.join(f'{v:.{d_v}f}' for v in av['n_available'])})."
     )
     st = result.settings
     sim_text = (

@@ -391,8 +391,10 @@ def test_end_to_end_files_and_published_values(small_run):
     assert re.fullmatch(r"\d+\.\d+.*", doc["provenance"]["pointcal_version"])
     published_in_json = [r["published"] for t in doc["tables"] for r in t["rows"]]
     cells = [re.split(r"(?<!\\)\|", line) for line in md.splitlines() if line.startswith("| ")]
-    md_published = [c[2].strip() for c in cells if len(c) == 9]
-    html_published = re.findall(r'<tr><td class="l">[^<]*</td><td>([^<]*)</td>', page)
+    md_published = [c[3].strip() for c in cells if len(c) == 10]
+    html_published = re.findall(
+        r'<tr><td class="l">[^<]*</td><td class="l">[^<]*</td><td>([^<]*)</td>', page
+    )
     for v in _published_numbers():
         assert any(isinstance(x, (int, float)) and x == v for x in published_in_json), v
         assert any(float(s) == v for s in md_published if _is_number(s)), v
@@ -403,8 +405,10 @@ def test_end_to_end_files_and_published_values(small_run):
             assert r["verdict"] in rp.VERDICTS and r["reason"] and "\n" not in r["reason"]
     assert page.count('class="l v-') == sum(len(t["rows"]) for t in doc["tables"])
     # the roll requirement at 143 GHz both ways: our unrounded 4.645' and 0.16'/r = 4.377'
-    assert "| 143 GHz, f_sky 1.0 | 4.4 | 4.645 |" in md
+    assert "| 143 GHz, f_sky 1.0 | arcmin | 4.4 | 4.645 |" in md
     assert "4.377" in md
+    # a value whose three-decimal text would round the other way keeps its digits
+    assert "3.7498" in md and "3.750 " not in md
     assert seen[-1][0] == seen[-1][1]  # the progress reached its total
 
 
@@ -441,7 +445,11 @@ def test_cli_reproduce(tmp_path, capsys):
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc["synthetic"] is True
-    assert sum(doc["verdict_counts"].values()) == sum(len(t["rows"]) for t in doc["tables"])
+    # the verdicts count the computed rows; the inputs and step checks are shown besides
+    kinds = [r["kind"] for t in doc["tables"] for r in t["rows"]]
+    assert sum(doc["verdict_counts"].values()) == kinds.count("computed")
+    assert doc["row_kinds"] == {k: kinds.count(k) for k in ("computed", "input", "step check")}
+    assert doc["row_kinds"]["input"] >= 18 and doc["row_kinds"]["step check"] >= 10
     assert {p.name for p in out.iterdir()} == set(rp.FILES)
     assert doc["provenance"]["simulation_from_cache"] is False
     # the second run takes the simulation from the cache, and says so; --no-cache does not
