@@ -369,12 +369,25 @@ def read_provenance(path: str | os.PathLike) -> dict | None:
             raw = meta.get(b"pointcal")
             return json.loads(raw) if raw else None
         if suf in (".fits", ".fit", ".fts"):
+            import warnings
+
             from astropy.io import fits
 
-            with fits.open(p) as hdul:
-                for h in hdul:
-                    if "PROVJSON" in h.header:
-                        return json.loads(h.header["PROVJSON"])
+            # astropy warns (on stderr) about a truncated file, or drops an extension cut
+            # short, and goes on: a file whose size is not where its last HDU ends is refused
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                with fits.open(p) as hdul:
+                    end = max(h._data_offset + h._data_size for h in hdul)
+                    if end != p.stat().st_size:
+                        raise InputError(
+                            f"{p}: unreadable or truncated fits file ({p.stat().st_size:,} "
+                            f"bytes where its headers and data end at {end:,}); expected a "
+                            "whole catalogue file"
+                        )
+                    for h in hdul:
+                        if "PROVJSON" in h.header:
+                            return json.loads(h.header["PROVJSON"])
             return None
         if suf == ".csv":
             from catalog.checks import sniff_text_table
@@ -398,6 +411,8 @@ def read_provenance(path: str | os.PathLike) -> dict | None:
     except InputError:
         raise
     except (OSError, ValueError) as exc:
+        if suf in (".fits", ".fit", ".fts"):
+            raise InputError(f"{p}: unreadable or truncated fits file ({exc})") from None
         raise InputError(f"{p}: cannot be read as a pointcal catalogue ({exc})") from None
     return None
 

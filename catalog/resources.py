@@ -247,8 +247,13 @@ def simulation_bytes(
 
 
 def flux_mc_bytes(n_sources: int, n_mc: int, n_freq: int = 3) -> float:
-    """Peak memory of the flux Monte Carlo: draws x sources x (bands + SED parameters)."""
-    return float(n_sources) * n_mc * (n_freq + 6) * 8 * 2 + 50e6
+    """Peak memory of the flux Monte Carlo: draws x (bands + SED parameters) for one chunk
+    of sources at a time (``catalog.flux.CHUNK_SOURCES``; it counted every source at
+    once, 10x the memory measured at 7,859 sources), plus the per-source outputs."""
+    from catalog.flux import CHUNK_SOURCES  # noqa: PLC0415
+
+    in_flight = min(int(n_sources), CHUNK_SOURCES)
+    return float(in_flight) * n_mc * (n_freq + 6) * 8 * 2 + float(n_sources) * 64 * 8 + 50e6
 
 
 def check_simulation(

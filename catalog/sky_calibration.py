@@ -216,9 +216,12 @@ def calibration_summary(
     rows.append(
         _row("control stars", study, ctrl["n_stars"], st["control"]["count"], "grade", scale)
     )
-    n60a = int(round(ctrl["grade60_a_fraction"] * sum(ctrl["grade100"].values())))
-    rows.append(_row("control 60 um grade A", study, n60a, st["control"]["grade_60"]["A"],
-                     "grade", scale))  # fmt: skip
+    # "all 60 um grade A": a share of the sky's own control stars (an absolute count on
+    # the 100 um grades' base failed whenever the sky had a few more stars than ~450)
+    frac60 = float(ctrl["grade60_a_fraction"])
+    row60 = _row("control 60 um grade A (share of the control stars)", study, frac60,
+                 st["control"]["grade_60"]["A"], "grade", st["control"]["count"])  # fmt: skip
+    rows.append(row60)
     for g, n in ctrl["grade100"].items():
         rows.append(_row(f"control 100 um grade {g}", study, n,
                          st["control"]["grade_100"].get(g, 0), "grade", scale))  # fmt: skip

@@ -55,7 +55,7 @@ def _read_csv(path: Path, needed: list[str], what: str) -> pd.DataFrame:
     if not path.exists():
         raise InputError(f"{what} file {path}: not found")
     try:
-        df = pd.read_csv(path)
+        df = pd.read_csv(path, low_memory=False)  # (no DtypeWarning on a mixed file)
     except (pd.errors.ParserError, UnicodeDecodeError, pd.errors.EmptyDataError) as exc:
         raise InputError(f"{what} file {path}: not a readable CSV ({exc})") from None
     missing = [c for c in needed if c not in df.columns]

@@ -1,5 +1,7 @@
 """The root ``pointcal`` command: usage errors are one message and a non-zero exit."""
 
+import pytest
+
 from planner.cli import main
 
 
@@ -36,3 +38,21 @@ def test_interrupt_exit_code_is_returned(monkeypatch):
 
     monkeypatch.setattr(cli, "app", lambda **kw: 130)
     assert cli.main(["anything"]) == 130
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["catalog", "build", "--sky", "synthetic", "--out", ""],
+        ["catalog", "build", "--sky", "synthetic", "--out="],
+        ["plan", "weekly", "--catalog", " ", "--out", "x"],
+    ],
+)
+def test_an_empty_path_option_is_a_usage_error(tmp_path, monkeypatch, capsys, argv):
+    # --out "" (a script's unset variable) wrote into the current folder
+    from planner.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert "empty value" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []

@@ -24,6 +24,7 @@ from catalog.errors import (
     EXIT_OUTPUT,
     EXIT_RESOURCE,
     EXIT_TERMINATED,
+    EXIT_USAGE,
     Interrupted,
     PointcalError,
 )
@@ -226,7 +227,28 @@ def main(argv: list[str] | None = None) -> int:
             os.environ["POINTCAL_MAX_MEMORY_GB"] = saved_budget
 
 
+#: Options that name a file or folder: an empty value (a script's unset variable) is
+#: refused, not read as the current folder.
+PATH_OPTIONS = ("--out", "--catalog-dir", "--plot-dir", "--plot", "--catalog", "--psc",
+                "--pscz", "--usability", "--dustpedia", "--hatlas")  # fmt: skip
+
+
+def _empty_path_option(argv: list[str]) -> str | None:
+    """The first path option of ``argv`` given an empty value, else None."""
+    for i, a in enumerate(argv):
+        name, eq, value = a.partition("=")
+        if name in PATH_OPTIONS and ((eq and not value.strip()) or (
+            not eq and i + 1 < len(argv) and not argv[i + 1].strip()
+        )):  # fmt: skip
+            return name
+    return None
+
+
 def _main(argv: list[str] | None) -> int:
+    empty = _empty_path_option(list(sys.argv[1:] if argv is None else argv))
+    if empty is not None:
+        _say(f"{empty}: empty value; expected a file or folder path (for this folder: {empty} .)")
+        return EXIT_USAGE
     try:
         # In non-standalone mode typer returns the exit code (e.g. 130 for Ctrl-C).
         rc = app(args=argv, standalone_mode=False)

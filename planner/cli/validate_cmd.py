@@ -52,10 +52,11 @@ def add_validate(catalog_app: typer.Typer) -> None:
         json_out: bool = typer.Option(False, "--json", help="Print JSON only on stdout."),
     ) -> None:
         """Predicted / measured 857/545/353 GHz (DustPedia) and 350 um (H-ATLAS) fluxes."""
-        from catalog.errors import UsageError
+        from catalog.errors import InputError, UsageError
         from catalog.validate import run_validation
-        from planner.cli._common import check_number, print_json, progress
+        from planner.cli._common import check_choice, check_number, print_json, progress
 
+        check_choice(sed, "--sed", ("paper", "calibrated"))
         if folds is not None and sed != "calibrated":
             raise UsageError(
                 f"--folds {folds}: the cross-validation folds apply to --sed calibrated only; "
@@ -69,10 +70,16 @@ def add_validate(catalog_app: typer.Typer) -> None:
             def on_stage(stage: str, i: int, n: int) -> None:
                 bar.update(task, description=f"validation: {stage}", completed=i, total=n)
 
-            report = run_validation(
-                dustpedia, hatlas, plot_dir=plot_dir, band=band, progress=on_stage,
-                sed_model=sed, k_folds=folds, processes=processes,
-            )  # fmt: skip
+            try:
+                report = run_validation(
+                    dustpedia, hatlas, plot_dir=plot_dir, band=band, progress=on_stage,
+                    sed_model=sed, k_folds=folds, processes=processes,
+                )  # fmt: skip
+            except InputError as exc:
+                if str(exc).startswith("cross-validation folds"):
+                    # more folds than galaxies: the option's value is out of range
+                    raise UsageError(f"--folds: {exc}") from None
+                raise
         if json_out:
             print_json(report)
             return
@@ -133,9 +140,9 @@ def _print_table(report: dict) -> None:
         if r.get("model", "paper") != "paper":
             continue
         dropped = ", ".join(f"{k} {v}" for k, v in r.get("dropped", {}).items())
+        label = "350 um" if r.get("wavelength_um") == 350 else f"{r['band']} GHz"
         out_console.print(
-            f"{r['set']} {r['band']} GHz: of {r.get('n_input', '?')} rows dropped: "
-            f"{dropped or 'none'}",
+            f"{r['set']} {label}: of {r.get('n_input', '?')} rows dropped: {dropped or 'none'}",
             highlight=False,
         )
     _print_unselected(rows)

@@ -197,3 +197,20 @@ def test_units_rule():
     # the SED normalisations N are fluxes in Jy (catalog.sed: S = N * shape, shape unitless)
     assert export.column_unit("n_warm") == export.column_unit("n_grey") == "Jy"
     assert export.column_unit("n_cold") == "Jy"
+
+
+@pytest.mark.parametrize("cut", [0.01, 0.5])
+def test_a_truncated_fits_catalogue_is_refused_as_truncated(tmp_path, cut, capfd):
+    # cut inside the table's header, astropy dropped the extension ("not a pointcal
+    # catalogue"); cut in its data, it warned on stderr and failed reshaping
+    from catalog.errors import InputError
+    from catalog.export import read_catalog
+
+    p = write_catalog(cat(), tmp_path, provenance=PROV_SYN, formats=["fits"])["fits"]
+    data = p.read_bytes()
+    short = tmp_path / "short.fits"
+    short.write_bytes(data[: max(2881, int(cut * len(data)))])
+    with pytest.raises(InputError, match=r"short\.fits: unreadable or truncated fits file"):
+        read_catalog(short)
+    assert capfd.readouterr().err == ""  # no astropy warning on the way
+    assert len(read_catalog(p)) == len(cat())  # a whole file reads

@@ -374,3 +374,21 @@ def test_empty_input_gives_empty_frame():
     assert flux.summarise_flags(pred) == {
         "n": 0, "models": {}, "flags": {}, "s25_upper_limit": 0, "no_physical_solution": 0,
     }  # fmt: skip
+
+
+def test_monte_carlo_memory_estimate_bounds_and_follows_the_allocation():
+    # it counted every source's draws at once: 12.7 GB for a run that peaked at 1.2 GB
+    import tracemalloc
+
+    from catalog.resources import flux_mc_bytes
+
+    rows = [_galactic_row(1e-8 * (1 + i % 7), 25.0 + i % 11, err_frac=0.1) for i in range(6000)]
+    df = _frame(rows)
+    n_mc = 200
+    tracemalloc.start()
+    flux.predict_fluxes(df, n_mc=n_mc, seed=1)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    est = flux_mc_bytes(len(df), n_mc)
+    # a bound, and beyond its fixed 50 MB allowance not several times the work arrays
+    assert peak < est and est - 50e6 < 3 * peak

@@ -213,6 +213,17 @@ def test_summary_rows_scale_with_the_sky(reduced):
     assert sum("distribution" in t for t in by) == 4
 
 
+def test_the_60um_grade_target_is_a_share_of_the_skys_own_control_stars(reduced):
+    # the target "all A" was a count on the 100 um grades' base (447): a sky with 471
+    # control stars, 470 of them grade A, failed it
+    res, st = reduced
+    by = {r["target"]: r for r in calibration_summary(res.flagged)}
+    r = by["control 60 um grade A (share of the control stars)"]
+    n = st["control"]["count"]
+    assert r["published"] == PUB["catalogue"]["stellar_control"]["grade60_a_fraction"] == 1.0
+    assert r["expected"] == pytest.approx(n) and r["value"] == st["control"]["grade_60"]["A"]
+
+
 @pytest.mark.slow
 def test_full_sky_default_seed():
     """The default seed at full size (a few-second build). The totals, the control sample

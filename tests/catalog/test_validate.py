@@ -463,7 +463,12 @@ def test_cli_calibrated_table(tmp_path, capsys):
     assert "cross-validation" in out
     rc = main(["catalog", "validate", "--sed", "magic", "--dustpedia", str(dpp),
                "--hatlas", str(hap), "--plot-dir", str(tmp_path / "p")])  # fmt: skip
-    assert rc != 0 and "--sed" in capsys.readouterr().err
+    assert rc == 2 and "--sed" in capsys.readouterr().err  # (was exit 4: a usage error)
+    rc = main(["catalog", "validate", "--sed", "calibrated", "--folds", "1000", "--no-band",
+               "--dustpedia", str(dpp), "--hatlas", str(hap),
+               "--plot-dir", str(tmp_path / "p")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 2 and "--folds" in err and "expected 2 <= k <= 60" in err
 
 
 @pytest.fixture(scope="module")
