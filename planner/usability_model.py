@@ -111,8 +111,8 @@ class UsabilityModel:
     Examples
     --------
     >>> m = UsabilityModel.load("usability.npz")  # doctest: +SKIP
-    >>> m([50, 200], 30.0, 0.0)  # doctest: +SKIP
-    array([0.93, 0.99])
+    >>> m([50, 200], 30.0, 0.0)  # the default planck-hfi-857 model  # doctest: +SKIP
+    array([0.855, 1.   ])
     """
 
     def __init__(
