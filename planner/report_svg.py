@@ -128,12 +128,13 @@ def _text_px(text: str, size: float) -> float:
 
 
 def cell_label(v: float) -> str:
-    """A heat-map cell's value as printed in it: fixed decimals, so that 10.01 reads
-    "10.0", not the "10" of three significant digits that looks like an exact count."""
+    """A heat-map cell's value as printed in it: two decimals as in the report's tables
+    (10.01 read "10" with three significant digits, like an exact count), fewer for the
+    few values of 100 and more that a cell has room for."""
     a = abs(v)
     if a >= 1000:
         return f"{v:.0f}"
-    return f"{v:.1f}" if a >= 1 or a == 0 else f"{v:.2f}"
+    return f"{v:.1f}" if a >= 100 else f"{v:.2f}"
 
 
 def _num(x: float) -> str:

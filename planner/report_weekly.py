@@ -63,6 +63,10 @@ def mission_dates(start, days) -> list[str] | None:
     return [str(x)[:10] for x in np.atleast_1d(t.utc.iso)]
 
 
+#: The requirement line and the marks of weeks below it (a colour no bar has).
+REQUIREMENT_COLOUR = "#7b2cbf"
+
+
 def _fig_weekly(
     weekly: pd.DataFrame, dates: list[str] | None = None, synthetic: bool = False
 ) -> bytes:
@@ -93,7 +97,7 @@ def _fig_weekly(
     ax.set_yscale("symlog", linthresh=1.0, linscale=0.6)
     ax.axhline(
         WEEKLY_REQUIREMENT,
-        color="#b3261e",
+        color=REQUIREMENT_COLOUR,  # (not the galactic bars' red)
         lw=1.8,
         ls="--",
         zorder=5,
@@ -105,7 +109,7 @@ def _fig_weekly(
         low &= weekly["complete"].to_numpy(bool)
     if low.any():
         ax.plot(
-            weeks[low], np.full(low.sum(), 0.08), "v", color="#b3261e", ms=6, zorder=6,
+            weeks[low], np.full(low.sum(), 0.08), "v", color=REQUIREMENT_COLOUR, ms=6, zorder=6,
             label="week below one",
         )  # fmt: skip
     ax.set_ylim(0, max(2.0, float(np.nanmax(total, initial=1.0)) * 1.6))
@@ -436,7 +440,8 @@ def render_weekly_report(result) -> str:
         sd = weekly["start_day"].to_numpy(float)
         dd = weekly["days"].to_numpy(float) if "days" in weekly else np.full(sd.size, 7.0)
         dates = mission_dates(start, sd)
-        end_dates = mission_dates(start, sd + dd)
+        # the last day each week holds (a week of 7 days from 08-13 ends on 08-19)
+        end_dates = mission_dates(start, sd + dd - 1e-6)
 
     tot = _summary_stats(_complete(weekly), "total")
     tot["total"] = _summary_stats(weekly, "total")["total"]
@@ -523,8 +528,8 @@ def render_weekly_report(result) -> str:
             "of that week), galactic and extragalactic stacked; the axis is linear below one "
             "and logarithmic above, so on the logarithmic part the two segments' heights are "
             "not in proportion to their numbers (the table above, weekly.csv and the week "
-            "blocks below give them). Red dashed line: the requirement of one usable calibrator "
-            "a week; red triangles: weeks below it. Faded, hatched: a partial week (left out "
+            "blocks below give them). Violet dashed line: the requirement of one usable "
+            "calibrator a week; violet triangles: weeks below it. Faded, hatched: a partial week (left out "
             "of the weekly statistics)."
             + (" Top axis: the date each week starts." if dates else ""),
         )

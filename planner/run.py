@@ -224,6 +224,8 @@ def run_main(
             "reused": bool(reuse),
             "reason": reason,
             "n_sources": int(len(catalog)),
+            # those with a predicted flux in the planned channel (the rest have no SED)
+            "n_sources_used": int(result.provenance["settings"]["n_sources_used"]),
         },
         "usability": {
             "settings_hash": str(getattr(model, "settings_hash", "")),
@@ -255,13 +257,20 @@ def run_main(
     return info
 
 
+def _calibrators_text(cat: dict, channel) -> str:
+    n, used = cat["n_sources"], cat.get("n_sources_used", cat["n_sources"])
+    if used == n:
+        return f"{n:,} calibrators"
+    return f"{n:,} calibrators, {used:,} with a predicted {channel or 'channel'} flux"
+
+
 def headline_lines(info: dict) -> list[str]:
     """Human lines for the CLI: where the report is and the headline numbers."""
     tag = "SYNTHETIC SKY — " if info.get("synthetic") else ""
     lines = [
         f"{tag}ecliptic baseline, rho = {info.get('rho_deg', 0):g} deg, requirement "
         f"{info.get('requirement_arcmin') or 0:g}', channel {info.get('channel') or '?'} "
-        f"({info['catalog']['n_sources']:,} calibrators, {info['sky']} sky)",
+        f"({_calibrators_text(info['catalog'], info.get('channel'))}, {info['sky']} sky)",
         f"  expected usable calibrators: total {info['total']:.1f}; weekly min "
         f"{info['weekly_min']:.2f}, mean {info['weekly_mean']:.2f}, max "
         f"{info['weekly_max']:.2f}; weeks below one: {info['weeks_below_one']}",

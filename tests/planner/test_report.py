@@ -341,10 +341,11 @@ def test_weekly_report_links_dates_and_channel(tmp_path):
     # the data files the links point to sit beside the page
     for name in ("weekly.csv", "crossings.parquet"):
         assert f'href="{name}"' in text and (paths["report"].parent / name).is_file()
-    # calendar dates from --start beside the week numbers
+    # calendar dates from --start beside the week numbers: the first and the last day of
+    # each week (a week starting 08-13 ends on 08-19; the next starts 08-20)
     d0 = dt.date(2009, 8, 13)
     for week in (0, 10, 51):
-        a, b = d0 + dt.timedelta(days=7 * week), d0 + dt.timedelta(days=7 * week + 7)
+        a, b = d0 + dt.timedelta(days=7 * week), d0 + dt.timedelta(days=7 * week + 6)
         assert f"week {week} ({a.isoformat()} to {b.isoformat()})" in text
     assert "channel 545 GHz" in text and "SNR (545 GHz)" in text
 
@@ -376,7 +377,7 @@ def test_weekly_report_figures_show_requirement_plane_ecliptic_and_snr(tmp_path)
     pngs = [base64.b64decode(b) for b in images(text)]
     assert len(pngs) == 4  # weekly bars, phase, SNR distribution, map
     weekly_png, _, snr_png, map_png = pngs
-    assert colour_pixels(weekly_png, "#b3261e") > 300  # the requirement line
+    assert colour_pixels(weekly_png, report_weekly.REQUIREMENT_COLOUR) > 300  # the requirement
     assert colour_pixels(map_png, "#2a9d8f") > 300  # the galactic plane
     assert colour_pixels(map_png, "#1d4ed8") > 200  # the ecliptic
     assert "galactic plane" in text and "ecliptic" in text

@@ -135,14 +135,14 @@ def test_heat_maps_colour_every_strategy_by_its_value():
 @pytest.mark.parametrize(
     ("value", "label"),
     [
-        (10.01, "10.0"),
-        (10.0, "10.0"),
-        (9.96, "10.0"),
+        (10.01, "10.01"),
+        (10.0, "10.00"),
+        (9.996, "10.00"),
         (123.44, "123.4"),
         (0.534, "0.53"),
-        (0.0, "0.0"),
+        (0.0, "0.00"),
         (1234.6, "1235"),
-        (-2.25, "-2.2"),
+        (-2.254, "-2.25"),
     ],
 )
 def test_cell_labels_keep_their_decimals(value, label):

@@ -52,6 +52,18 @@ def test_end_to_end_outputs(first_run):
         and prov["settings"]["n_sources_in"] == info["catalog"]["n_sources"]
     )
     assert 0 < info["catalog"]["n_sources"] < N_ROWS
+    # the sources planned are those with a predicted flux: the headline says both numbers
+    import pandas as pd
+
+    cat = pd.read_parquet(root / "catalogs" / "calibrators.parquet")
+    n_flux = int((cat["s857_jy"] > 0).sum())
+    assert info["catalog"]["n_sources_used"] == prov["settings"]["n_sources_used"] == n_flux
+    from planner.run import headline_lines
+
+    head = headline_lines(info)[0]
+    n = info["catalog"]["n_sources"]
+    assert f"{n:,} calibrators" in head
+    assert (f"{n_flux:,} with a predicted" in head) == (n_flux != n)
     # the plan says which galaxy SED model the catalogue's fluxes came from
     assert prov["galaxy_sed_model"] == "paper"
     assert '<th>galaxy sed model</th><td class="l">paper</td>' in (out / "report.html").read_text()
