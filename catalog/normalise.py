@@ -202,7 +202,7 @@ def _radec_columns(raw: _Raw, ra_c: str, dec_c: str, epoch: str):
 
 #: Units of a right ascension in hours (astropy reads ``h`` as the hour of time).
 _HOUR_UNITS = {"h", "hr", "hour", "hours", "hourangle"}
-_SEXAGESIMAL = re.compile(r"^\s*[+-]?\d+(?:\.\d*)?(?:[\s:hd°]+\d+(?:\.\d*)?){1,2}[\s'\"ms]*$")
+_SEXAGESIMAL = re.compile(r"^\s*[+-]?\d+(?:\.\d*)?(?:[\s:hdm°'′]+\d+(?:\.\d*)?){1,2}[\s'′\"″ms]*$")
 
 
 def _angle_deg(raw: _Raw, col: str, what: str, *, hours: bool) -> np.ndarray:
@@ -240,18 +240,22 @@ def _is_number(text: str) -> bool:
 
 
 def _sexagesimal_deg(raw: _Raw, col: str, text: pd.Series, what: str, hours: bool):
-    """``[+-]D M S`` text (separators spaces, ':' or h/d m s marks) in degrees, vectorised."""
+    """``[+-]D M S`` text in degrees, vectorised: the fields separated by spaces, ':' or
+    the marks h m s / d (or °) ' " (``12h34m56.7s``, ``+18°59'24.4"``)."""
     body = text.str.strip()
     neg = body.str.startswith("-").to_numpy()
-    parts = body.str.lstrip("+-").str.split(r"[\s:hdms°'\"]+", regex=True, expand=True)
+    parts = body.str.lstrip("+-").str.split(r"[\s:hdms°'′\"″]+", regex=True, expand=True)
     parts = parts.replace("", None)
     vals = np.zeros(len(text))
     scale = 1.0
     ok = (body != "").to_numpy().copy()
     for j in range(min(parts.shape[1], 3)):
         num = pd.to_numeric(parts[j], errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
-        # the first field must be there; any field there must be a number
+        # the first field must be there; any field there must be a number, minutes and
+        # seconds below 60
         ok &= np.isfinite(num) | (j > 0 and parts[j].isna().to_numpy(dtype=bool))
+        if j > 0:
+            ok &= ~(num >= 60.0)
         vals += np.nan_to_num(num) * scale
         scale /= 60.0
     if parts.shape[1] > 3:

@@ -28,19 +28,24 @@ class _Raw:
         self.meta = meta
         self.label = label  # the file, as named in error messages
         self._lower = {}
+        self._twins: dict[str, list] = {}  # names that differ only in case or spaces
         for c in self.df.columns:
             key = str(c).strip().lower()
             if key in self._lower:
-                # Fnu_60 and fnu_60: which one is meant cannot be told
-                raise InputError(
-                    f"{label}: columns {self._lower[key]!r} and {c!r} differ only in letter "
-                    "case; expected one column of each name (names are matched in any case)"
-                )
-            self._lower[key] = c
+                self._twins.setdefault(key, [self._lower[key]]).append(c)
+            else:
+                self._lower[key] = c
 
     def find(self, aliases) -> str | None:
         for a in aliases:
             if a in self._lower:
+                if a in self._twins:
+                    # Fnu_60 and fnu_60 both there: which one is meant cannot be told
+                    names = " and ".join(repr(c) for c in self._twins[a])
+                    raise InputError(
+                        f"{self.label}: columns {names} differ only in letter case or spaces; "
+                        "expected one column of that name (names are matched in any case)"
+                    )
                 return self._lower[a]
         return None
 
@@ -223,7 +228,7 @@ def _leading_comments(p: Path, max_lines: int = 50) -> str:
     return " ".join(lines)
 
 
-_DASHES = re.compile(r"^-*$")
+_DASHES = re.compile(r"^-+$")  # (every cell dashes: a row of empty cells is data)
 
 
 def _vizier_text_header(p: Path, sep: str) -> tuple[list[int], dict[str, str]]:

@@ -197,12 +197,7 @@ class Instrument:
                 "expected degrees (Planck: 85)"
             )
         step = _positive(data.get("step_arcmin", 2.5), f"{where}: field 'step_arcmin' (arcmin)")
-        if step < 0.1:
-            # a step of a few arcsec per ring would take decades to cover the sky
-            raise InputError(
-                f"{where}: field 'step_arcmin' = {step} looks like degrees; expected arcmin "
-                f"(Planck: 2.5; {step} deg is {step * 60:g}')"
-            )
+
         description = data.get("description", "")
         if not isinstance(description, str):
             raise InputError(f"{where}: field 'description' must be a string")

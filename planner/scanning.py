@@ -297,7 +297,8 @@ class Ecliptic(ScanningStrategy):
             raise InputError(
                 f"strategy {self.name!r}: rate_deg_per_day={rate_deg_per_day:g} is the anti-Sun "
                 f"rate in radians per day; expected degrees per day "
-                f"({ANTI_SUN_RATE_DEG_PER_DAY:.4f})"
+                f"({ANTI_SUN_RATE_DEG_PER_DAY:.4f}; a drift this slow, meant in deg/day, can "
+                "be written as a Python strategy)"
             )
         super().__init__(
             start_lon_deg=start_lon_deg, rate_deg_per_day=rate_deg_per_day, ring_hours=ring_hours
@@ -623,15 +624,26 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
     if obj is None:
         raise InputError(f"strategy {spec!r}: {mod_name} has no attribute {cls_name!r}")
     source = {"python": spec}
-    if not mod_name.endswith(".py"):
-        # a module's own file, when it has one (the code that plans, for provenance and
-        # for the sweep's resume)
-        path = Path(getattr(module, "__file__", None) or "")
+    if not mod_name.endswith(".py") or getattr(obj, "__module__", None) != module.__name__:
+        # the file that defines the class (a package's __init__ or a module that re-exports
+        # it is not the code that plans), for provenance and for the sweep's resume
+        try:
+            path = Path(inspect.getsourcefile(obj) or "")
+        except TypeError:  # (not a class or function defined in a file)
+            path = Path(getattr(module, "__file__", None) or "")
     if path.suffix == ".py" and path.is_file():
         from catalog.atomic import sha256_file
 
         source |= {"file": str(path.absolute()), "sha256": sha256_file(path)}
     return PythonStrategy(obj, source=source, **params)
+
+
+def _is_number_text(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
@@ -646,9 +658,9 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
             )
         preset = where.startswith(str(PRESET_DIR))
         for key, value in file_params.items():
-            if isinstance(value, str):
-                # as for the built-in classes: a number written as text is a typo, and user
-                # code would get the text (or silently convert it)
+            if isinstance(value, str) and _is_number_text(value):
+                # a number written as text is a typo, and user code would get the text (or
+                # silently convert it); other text is the class's own (a mode name)
                 raise InputError(
                     f"{where}: [params] {key} = {value!r} is text; expected a number "
                     "(without quotes)"

@@ -109,7 +109,7 @@ def connect(scheduler=None, *, n_workers: int | None = None):
             f"--scheduler {addr!r}: expected a Dask scheduler address tcp://HOST:PORT (or "
             "HOST:PORT), or 'synchronous'"
         )
-    if sep and scheme != "tcp":
+    if sep and scheme in ("tls", "wss"):
         raise UsageError(
             f"--scheduler {addr!r}: the {scheme}:// protocol needs security settings this "
             "option cannot carry; expected tcp://HOST:PORT (from Python, pass a connected "

@@ -247,7 +247,9 @@ def _empty_path_option(argv: list[str]) -> str | None:
 def _main(argv: list[str] | None) -> int:
     empty = _empty_path_option(list(sys.argv[1:] if argv is None else argv))
     if empty is not None:
-        _say(f"{empty}: empty value; expected a file or folder path (for this folder: {empty} .)")
+        folder = empty in ("--out", "--catalog-dir", "--plot-dir")
+        hint = f"a folder (for this folder: {empty} .)" if folder else "a file path"
+        _say(f"{empty}: empty value; expected {hint}")
         return EXIT_USAGE
     try:
         # In non-standalone mode typer returns the exit code (e.g. 130 for Ctrl-C).

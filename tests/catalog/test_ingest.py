@@ -972,3 +972,45 @@ def test_a_pscz_id_twice_and_a_column_name_twice_in_other_case_are_refused(tmp_p
     df.to_csv(q, index=False)
     with pytest.raises(InputError, match="columns 'Fnu_60' and 'fnu_60' differ only in letter"):
         load_psc(q)
+
+
+def test_a_row_of_empty_cells_is_data_not_a_vizier_dashes_line(tmp_path):
+    # ",,," passed as the dashes line and the galaxy above it became a "units line"
+    from catalog.ingest import load_pscz
+
+    p = tmp_path / "pscz.csv"
+    p.write_text("pscz_id,ra,dec,cz\nG1,10.5,20.25,1500\n,,,\nG2,11,21,1600\n")
+    with pytest.raises(InputError, match=r"row 2, column ra: empty or not finite"):
+        load_pscz(p)
+
+
+@pytest.mark.parametrize(
+    ("ra", "dec", "ra_deg", "dec_deg"),
+    [
+        ("12h34m56s", "+18d59m24s", 15 * (12 + 34 / 60 + 56 / 3600), 18 + 59 / 60 + 24 / 3600),
+        ("12h 34m 56.7s", "-18°59'24.4\"", 15 * (12 + 34 / 60 + 56.7 / 3600),
+         -(18 + 59 / 60 + 24.4 / 3600)),
+        ("00:02:43.56", "-00:30:00", 15 * (2 / 60 + 43.56 / 3600), -0.5),
+    ],
+)  # fmt: skip
+def test_sexagesimal_positions_with_marks(tmp_path, ra, dec, ra_deg, dec_deg):
+    from catalog.ingest import load_pscz
+
+    p = tmp_path / "pscz.csv"
+    p.write_text(f'pscz_id,ra,dec\nG1,"{ra}","{dec.replace(chr(34), chr(34) * 2)}"\n')
+    got = load_pscz(p)
+    assert got["ra_deg"].iloc[0] == pytest.approx(ra_deg, abs=1e-9)
+    assert got["dec_deg"].iloc[0] == pytest.approx(dec_deg, abs=1e-9)
+    p.write_text('pscz_id,ra,dec\nG1,"12 75 00","+10 00 00"\n')
+    with pytest.raises(InputError, match=r"'12 75 00' is not a position"):
+        load_pscz(p)
+
+
+def test_case_twins_are_refused_only_where_a_column_is_looked_up(tmp_path):
+    # an unused pair (a VizieR download of every column) does not block the build
+    ref = load_psc(PSC_VOT)
+    df = _vizier_table().to_pandas()
+    df["Note"], df["note"] = "a", "b"
+    p = tmp_path / "psc.csv"
+    df.to_csv(p, index=False)
+    assert len(load_psc(p)) == len(ref)

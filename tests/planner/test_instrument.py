@@ -247,10 +247,6 @@ def test_unknown_preset_lists_known():
             ["fwhm_arcmin", "over 2 degrees", "arcsec", "5'"],
         ),
         (
-            lambda t: t.replace("step_arcmin = 2.5", "step_arcmin = 0.041"),
-            ["step_arcmin", "looks like degrees", "2.46'"],
-        ),
-        (
             lambda t: t.replace("fwhm_arcmin = 5.0", "fwhm_arcmn = 5.0", 1),
             ["unknown field", "fwhm_arcmn", "noise_jy, freq_ghz"],
         ),

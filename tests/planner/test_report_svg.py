@@ -185,3 +185,8 @@ def test_curves_are_the_weekly_totals_on_a_log_axis():
     for lab in labels.values():
         assert lab in words
     assert any(re.fullmatch(r"10-?\d+", w) for w in words)  # decade labels 10^k
+
+
+def test_a_cell_label_that_rounds_up_to_100_takes_the_shorter_form():
+    assert report_svg.cell_label(99.996) == "100.0"
+    assert report_svg.cell_label(99.994) == "99.99"

@@ -125,7 +125,7 @@ def test_amplitude_above_ten_refused_citing_solar_panels():
 
 def test_a_drift_rate_in_radians_per_day_is_refused():
     # 0.0172 rad/day is the anti-Sun rate: read as deg/day the axis moved 6 deg a year
-    with pytest.raises(InputError, match=r"radians per day; expected degrees per day \(0\.9856\)"):
+    with pytest.raises(InputError, match=r"radians per day; expected degrees per day \(0\.9856;"):
         Ecliptic(rate_deg_per_day=0.0172)
     with pytest.raises(InputError, match="radians per day"):
         Sinusoidal(5.0, 1.0, 0.0, rate_deg_per_day=-0.01720)
@@ -383,3 +383,38 @@ def test_a_module_strategy_records_its_file(tmp_path, monkeypatch):
     f = tmp_path / "mystrats_file.py"
     assert src["python"] == "mystrats_file:Polar" and src["file"] == str(f.absolute())
     assert src["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest()
+
+
+def test_a_package_strategy_is_hashed_by_the_file_that_defines_it(tmp_path, monkeypatch):
+    # the hash was of the package's __init__.py: an edit of the class's own file kept the
+    # key, and --resume reused parts of the old code
+    pkg = tmp_path / "wobblepkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("from .impl import Polar\n")
+    (pkg / "impl.py").write_text(USER_CODE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    src = load_strategy("wobblepkg:Polar").to_dict()["source"]
+    assert src["file"] == str((pkg / "impl.py").absolute())
+
+
+def test_a_python_strategy_toml_keeps_text_that_is_not_a_number(tmp_path):
+    code = textwrap.dedent(
+        """
+        import numpy as np
+
+        class Mode:
+            def __init__(self, mode="cycloid", tilt_deg=5.0):
+                self.mode = mode
+
+            def spin_axis(self, t):
+                t = np.asarray(t, float)
+                return np.stack([np.cos(t), np.sin(t), 0 * t], -1)
+        """
+    )
+    (tmp_path / "mode.py").write_text(code)
+    f = tmp_path / "m.toml"
+    f.write_text('python = "mode.py:Mode"\n[params]\nmode = "precession"\n')
+    assert load_strategy(f).params["mode"] == "precession"
+    f.write_text('python = "mode.py:Mode"\n[params]\ntilt_deg = "7.5"\n')
+    with pytest.raises(InputError, match=r"tilt_deg = '7\.5' is text; expected a number"):
+        load_strategy(f)
