@@ -327,15 +327,39 @@ class OutputSet:
             return
         journal = self.out / _JOURNAL
         if journal.is_file():
-            # A run was killed while committing: finish its renames (its set is complete).
+            # A run was killed while committing: finish its renames (its set is complete),
+            # remove what its set replaced and record its members, as its commit would have.
+            # The journal is data, not trusted: only paths inside this folder are followed
+            # (a folder copied elsewhere, or a journal written by hand, touches nothing else).
             try:
-                pairs = json.loads(journal.read_text(encoding="utf-8"))
+                doc = json.loads(journal.read_text(encoding="utf-8"))
             except (OSError, ValueError):
-                pairs = []
-            for tmp, target in pairs:
-                if Path(tmp).is_file():
+                doc = []
+            if isinstance(doc, dict):
+                pairs, members, stale = (
+                    doc.get("pairs", []),
+                    doc.get("members"),
+                    doc.get("stale", []),
+                )
+            else:  # (a journal of an earlier version: absolute pairs only)
+                pairs, members, stale = doc if isinstance(doc, list) else [], None, []
+            for pair in pairs if isinstance(pairs, list) else []:
+                if not (isinstance(pair, list | tuple) and len(pair) == 2):
+                    continue
+                tmp, target = self._inside(pair[0]), self._inside(pair[1])
+                if tmp is not None and target is not None and tmp.is_file():
                     with contextlib.suppress(OSError):
                         os.replace(tmp, target)
+            for rel in stale if isinstance(stale, list) else []:
+                old = self._inside(rel)
+                if old is not None and old.is_file():
+                    with contextlib.suppress(OSError):
+                        old.unlink()
+            if isinstance(members, list) and all(self._inside(m) for m in members):
+                with contextlib.suppress(OSError):
+                    mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
+                    mtmp.write_text(json.dumps(members), encoding="utf-8")
+                    os.replace(mtmp, self._manifest)
             with contextlib.suppress(OSError):
                 journal.unlink()
         for root, _dirs, files in os.walk(self.out):
@@ -343,6 +367,23 @@ class OutputSet:
                 if _TMP_RE.match(f):
                     with contextlib.suppress(OSError):
                         os.unlink(os.path.join(root, f))
+
+    def _inside(self, path) -> Path | None:
+        """``path`` (relative to the folder, or absolute) when it lies inside the folder,
+        else None."""
+        if not isinstance(path, str) or not path:
+            return None
+        p = Path(path)
+        if not p.is_absolute():
+            if os.pardir in p.parts:
+                return None
+            p = self.out / p
+        q = Path(os.path.normpath(p.absolute()))
+        try:
+            q.relative_to(self.out)
+        except ValueError:
+            return None
+        return q if q != self.out else None
 
     # -- end ------------------------------------------------------------------------
     def _members(self) -> list[str]:
@@ -374,10 +415,19 @@ class OutputSet:
         pairs = [(str(tmp), str(t)) for t, tmp in self._pending.items()]
         self._refuse_unreplaceable()
         journal = self.out / _JOURNAL
+        # (paths relative to the folder: the journal of a folder copied elsewhere names
+        # that folder's files, not the original's)
+        doc = {
+            "pairs": [
+                [os.path.relpath(a, self.out), os.path.relpath(b, self.out)] for a, b in pairs
+            ],
+            "members": members,
+            "stale": stale,
+        }
         try:
             self.out.mkdir(parents=True, exist_ok=True)
             jtmp = self.out / f".{_JOURNAL}.{os.getpid()}"
-            jtmp.write_text(json.dumps(pairs), encoding="utf-8")
+            jtmp.write_text(json.dumps(doc), encoding="utf-8")
             os.replace(jtmp, journal)
         except OSError as exc:
             raise OutputError(

@@ -10,6 +10,7 @@ from __future__ import annotations
 import gzip
 import json
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -679,6 +680,84 @@ def test_leftovers_of_a_killed_run_are_cleaned(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert names == ["calibrators.parquet", "summary.json"]
     assert (out / "summary.json").read_text() == "new"  # the killed commit was finished
+
+
+def _killed_mid_commit(out, monkeypatch, first_set, second_set):
+    """Commit ``first_set``, then ``second_set`` killed after its first rename."""
+    with atomic.output_set(out):
+        for name, text in first_set.items():
+            atomic.atomic_write_text(out / name, text)
+    real, n = os.replace, [0]
+
+    def kill_after_one(src, dst):
+        if ".tmp" in str(src):
+            n[0] += 1
+            if n[0] == 2:
+                raise KeyboardInterrupt  # (the process dies here: nothing else runs)
+        return real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", kill_after_one)
+    s = atomic.OutputSet(out, (), True)
+    s._acquire()
+    try:
+        for name, text in second_set.items():
+            tmp = out / f".{name}.killed00.tmp"
+            tmp.write_text(text)
+            s._stage(tmp, out / name)
+        with pytest.raises(KeyboardInterrupt):
+            s._commit()
+    finally:
+        s._release()
+        monkeypatch.setattr(atomic.os, "replace", real)
+
+
+def test_a_copied_folder_s_journal_touches_only_the_copy(tmp_path, monkeypatch):
+    # the journal held absolute paths: recovering a copy finished the original's commit
+    out = tmp_path / "W"
+    _killed_mid_commit(
+        out, monkeypatch, {"a.txt": "A0", "b.txt": "B0"}, {"a.txt": "A1", "b.txt": "B1"}
+    )
+    assert (out / ".pointcal-commit.json").is_file()
+    copy = tmp_path / "Wcopy"
+    shutil.copytree(out, copy)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with atomic.output_set(copy):
+        pass
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # the original as it was
+    assert sorted(p.read_text() for p in copy.glob("*.txt")) == ["A1", "B1"]  # the copy's set
+
+
+def test_a_journal_naming_files_outside_its_folder_is_not_followed(tmp_path):
+    out, outside = tmp_path / "X", tmp_path / "outside"
+    out.mkdir()
+    outside.mkdir()
+    (outside / "notes.txt").write_text("mine")
+    payload = tmp_path / "payload.txt"
+    payload.write_text("overwritten")
+    (out / ".pointcal-commit.json").write_text(
+        json.dumps([[str(payload), str(outside / "notes.txt")], ["../payload.txt", "x.txt"]])
+    )
+    with atomic.output_set(out):
+        pass
+    assert (outside / "notes.txt").read_text() == "mine" and payload.is_file()
+    assert not (out / ".pointcal-commit.json").exists()
+
+
+def test_a_recovered_set_is_the_folder_s_set(tmp_path, monkeypatch):
+    # recovery put the killed run's report in place but not in the manifest: later runs
+    # without a report kept it beside their tables as if it were the user's
+    out = tmp_path / "W"
+    _killed_mid_commit(out, monkeypatch, {"summary.json": "0", "old.txt": "0"},
+                       {"summary.json": "1", "report.html": "1"})  # fmt: skip
+    with atomic.output_set(out):
+        pass
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "report.html",
+        "summary.json",
+    ]  # old.txt was the previous set's, replaced by the recovered one
+    with atomic.output_set(out):  # a later run without a report
+        atomic.atomic_write_text(out / "summary.json", "2")
+    assert not (out / "report.html").exists()
 
 
 def test_concurrent_processes_never_mix_a_set(tmp_path):
