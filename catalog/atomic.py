@@ -491,7 +491,11 @@ class OutputSet:
 
 @contextlib.contextmanager
 def output_set(
-    out: str | os.PathLike, *, immediate: Iterable[str] = (), defer: bool = True
+    out: str | os.PathLike,
+    *,
+    immediate: Iterable[str] = (),
+    defer: bool = True,
+    within: bool = False,
 ) -> Iterator[OutputSet]:
     """Make the files written into ``out`` appear together, or not at all.
 
@@ -506,6 +510,10 @@ def output_set(
         False: only lock the folder and clean leftovers; files are renamed into place as
         they are written (for a folder the same run reads back, e.g. a catalogue it builds
         and then plans with; each of its writers already writes a whole set).
+    within : bool
+        A set inside a set this run already holds on the same folder (a catalogue built
+        as one set into a folder written in place): it shares that set's lock. Without it
+        (the default) the folder counts as in use.
 
     Raises
     ------
@@ -519,10 +527,16 @@ def output_set(
     ...     atomic_write_text("reports/ecliptic/summary.json", "{}")
     """
     s = OutputSet(Path(out), immediate, defer)
-    s._acquire()
+    with _active_lock:
+        # a set inside a set of this run on the same folder (run's catalogue, written in
+        # place, built as one set): the outer set holds the lock and has cleaned the folder
+        nested = within and any(a.out == s.out for a in _active)
+    if not nested:
+        s._acquire()
     failed = True
     try:
-        s._recover()
+        if not nested:
+            s._recover()
         with _active_lock:
             _active.append(s)
         try:
@@ -536,6 +550,7 @@ def output_set(
             with _active_lock:
                 _active.remove(s)
     finally:
-        s._release()
+        if not nested:
+            s._release()
         if failed:
             s._remove_created()

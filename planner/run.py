@@ -161,16 +161,20 @@ def run_main(
     )
     warning = None
     if not reuse:
+        from catalog.atomic import output_set
         from catalog.build import build_catalog
 
         cb, task = _stage_progress(progress, "catalogue")
-        res = build_catalog(
-            sky=sky,
-            out_dir=cat_dir,
-            n_mc=QUICK_N_MC if quick else 200,
-            progress=cb,
-            n_rows=n_rows,
-        )
+        # the catalogue's files as one set (journalled: a run killed while renaming them
+        # is finished by the next, never a mix of two builds); the plan reads them after
+        with output_set(cat_dir, within=True):
+            res = build_catalog(
+                sky=sky,
+                out_dir=cat_dir,
+                n_mc=QUICK_N_MC if quick else 200,
+                progress=cb,
+                n_rows=n_rows,
+            )
         if task is not None:
             progress.remove_task(task)
         warning = res.provenance.get("warning")

@@ -643,9 +643,18 @@ def test_a_folder_read_back_during_the_run_is_locked_but_not_deferred(tmp_path):
         atomic.atomic_write_text(reports / "run.json", "{}")
         assert (cats / "calibrators.csv").read_text() == "built"  # readable at once
         assert not (reports / "run.json").exists()  # staged until the end
+        # a set nested in it (the run's catalogue build) is one set of its own: its files
+        # land together at its end, the outer set's lock covering both
         with pytest.raises(OutputError, match="in use"), atomic.output_set(cats):
-            pass
+            pass  # (another set on it: in use)
+        with atomic.output_set(cats, within=True):
+            atomic.atomic_write_text(cats / "calibrators.parquet", "p")
+            atomic.atomic_write_text(cats / "psc_flagged.parquet", "f")
+            assert not (cats / "calibrators.parquet").exists()
+        assert (cats / "calibrators.parquet").read_text() == "p"
+        assert (cats / "psc_flagged.parquet").read_text() == "f"
     assert (reports / "run.json").is_file()
+    assert not list(tmp_path.glob(".*.pointcal-lock"))  # both locks released
 
 
 def test_a_failed_run_removes_the_empty_folders_it_made_in_a_folder_written_in_place(tmp_path):
