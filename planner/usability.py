@@ -283,8 +283,25 @@ def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) ->
         return model
     result = run_simulation(instrument, st, progress=progress)
     model = UsabilityModel.from_result(result)
-    store_model(model, instrument, st, cache_dir)
+    try:
+        store_model(model, instrument, st, cache_dir)
+    except OSError as exc:
+        # a cache that cannot be written costs the next run a simulation, not this run
+        # its plan (the model is in hand)
+        import warnings  # noqa: PLC0415
+
+        warnings.warn(
+            f"the usability model was not cached ({exc.strerror or exc}: "
+            f"{exc.filename or model_path(instrument, st, cache_dir)}); the next run "
+            "simulates it again (set POINTCAL_CACHE_DIR to a writable folder)",
+            CacheNotWritten,
+            stacklevel=2,
+        )
     return model
+
+
+class CacheNotWritten(UserWarning):
+    """The usability model could not be put in the cache (the run goes on without)."""
 
 
 def store_model(model: UsabilityModel, instrument, settings=None, cache_dir=None) -> Path:

@@ -208,8 +208,25 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None:  # the console script: a SIGTERM cleans up as Ctrl-C does
         _TERMINATED["on"] = False
         signal.signal(signal.SIGTERM, _on_sigterm)
+    import warnings
+
     try:
-        rc = _main(argv)
+        with warnings.catch_warnings():
+            # the library's own notes (a cache it could not write) as one plain line
+            from planner.usability import CacheNotWritten
+
+            shown = warnings.showwarning
+
+            def note(message, category, *args, **kw):
+                if issubclass(category, CacheNotWritten):
+                    from planner.cli._common import err_console
+
+                    err_console.print(f"note: {message}", highlight=False, soft_wrap=True)
+                else:
+                    shown(message, category, *args, **kw)
+
+            warnings.showwarning = note
+            rc = _main(argv)
         if argv is None and rc in (EXIT_INTERRUPTED, EXIT_TERMINATED):
             # The console script after Ctrl-C: the output sets are already rolled back and
             # the line printed; skip the interpreter's exit handlers (a Dask cluster's

@@ -497,3 +497,18 @@ def test_a_roll_whose_grid_node_would_reach_90_deg_is_refused_plainly():
     with pytest.raises(InputError, match=r"rho_deg: 89.9 needs a grid node at 90, which cannot"):
         covering_settings(SimulationSettings(), rho_deg=[89.9])
     assert covering_settings(SimulationSettings(), rho_deg=[89.5]).rho_deg[-1] == 89.5
+
+
+def test_a_cache_that_cannot_be_written_costs_a_note_not_the_plan(tmp_path, monkeypatch):
+    # the model was simulated, then the run failed on the cache write (exit 4)
+    from planner import usability
+
+    inst = Instrument.load("planck-hfi-857")
+
+    def refuse(*a, **k):
+        raise PermissionError(1, "Operation not permitted", str(tmp_path / "usability"))
+
+    monkeypatch.setattr(usability, "store_model", refuse)
+    with pytest.warns(usability.CacheNotWritten, match="not cached .*Operation not permitted"):
+        m = usability.get_or_build(inst, usability.quick_settings(), cache_dir=tmp_path / "c")
+    assert 0.0 <= float(m(100.0, 30.0, 0.0)) <= 1.0
