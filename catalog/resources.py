@@ -14,6 +14,7 @@ and a container limit).
 from __future__ import annotations
 
 import os
+import re
 from pathlib import Path
 
 from catalog.errors import InputError, ResourceError, UsageError
@@ -94,6 +95,14 @@ def check_memory(
     budget = memory_budget_bytes(max_memory_gb)
     if estimate_bytes > budget:
         hint = f"; expected {fits}" if fits else ""
+        if re.search(r"(<=|at most) 0\b", fits):
+            # no size of the run fits (--mc <= 0 is no advice): only a larger budget helps
+            raise ResourceError(
+                f"{what} needs about {estimate_bytes / GB:.3g} GB of memory, more than the "
+                f"budget of {budget / GB:.3g} GB, which is below what even the smallest "
+                "such run needs; expected a larger budget ('pointcal --max-memory-gb N "
+                "...' or POINTCAL_MAX_MEMORY_GB)"
+            )
         raise ResourceError(
             f"{what} needs about {estimate_bytes / GB:.3g} GB of memory, more than the "
             f"budget of {budget / GB:.3g} GB{hint} (or raise the budget with "

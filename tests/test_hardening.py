@@ -934,3 +934,11 @@ def test_console_script_is_the_light_entry():
 
     meta = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())
     assert meta["project"]["scripts"]["pointcal"] == "planner.cli.entry:main"
+
+
+@pytest.mark.parametrize("argv", [["simulate"], ["catalog", "build", "--sky", "synthetic"]])
+def test_a_budget_no_size_fits_asks_for_a_larger_budget_not_a_zero_option(tmp_path, capsys, argv):
+    # "expected --mc <= 0" / "--realisations <= 0" is no advice
+    rc = main(["--max-memory-gb", "0.01", *argv, "--out", str(tmp_path / "o")])
+    line = _one_error_line(capsys, rc, EXIT_RESOURCE)
+    assert "<= 0" not in line and "expected a larger budget" in line
