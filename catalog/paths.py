@@ -49,6 +49,16 @@ def cache_dir() -> Path:
     from catalog.errors import InputError
 
     env = os.environ.get("POINTCAL_CACHE_DIR")
+    if env is not None and env and not env.strip():
+        raise InputError(
+            f"POINTCAL_CACHE_DIR={env!r}: blank; expected a folder path (or unset it for "
+            "~/.cache/pointcal)"
+        )
+    if not env and not os.environ.get("HOME", "x").strip():
+        raise InputError(
+            "HOME is empty, so there is no ~/.cache/pointcal; expected HOME set, or "
+            "POINTCAL_CACHE_DIR naming the cache folder"
+        )
     p = Path(env) if env else Path.home() / ".cache" / "pointcal"
     what = f"POINTCAL_CACHE_DIR={env}" if env else f"cache folder {p}"
     try:

@@ -229,6 +229,13 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
                 old = json.loads(manifest_path.read_text())
             except (OSError, ValueError):
                 old = None
+            if not isinstance(old, dict):
+                raise InputError(
+                    f"--resume: {manifest_path} is unreadable (truncated or not pointcal's), "
+                    "so the part files beside it cannot be matched to these inputs; "
+                    "expected the manifest a sweep writes: run without --resume to start "
+                    "afresh"
+                )
         if old != fingerprint:
             diff = sorted(k for k in fingerprint if (old or {}).get(k) != fingerprint[k])
             raise InputError(

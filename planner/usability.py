@@ -328,4 +328,18 @@ def store_model(model: UsabilityModel, instrument, settings=None, cache_dir=None
         )
     path = model_path(instrument, st, cache_dir)
     path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(path.parent)
     return model.save(path)
+
+
+def _remove_stale_temporaries(folder: Path, older_than_s: float = 3600.0) -> None:
+    """Remove the temporary files of cache writes killed before their rename (a model is
+    written in seconds: an hour-old one has no writer left)."""
+    import contextlib  # noqa: PLC0415
+    import time  # noqa: PLC0415
+
+    now = time.time()
+    for t in folder.glob(".*.tmp.*"):
+        with contextlib.suppress(OSError):
+            if now - t.stat().st_mtime > older_than_s:
+                t.unlink()

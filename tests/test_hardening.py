@@ -942,3 +942,31 @@ def test_a_budget_no_size_fits_asks_for_a_larger_budget_not_a_zero_option(tmp_pa
     rc = main(["--max-memory-gb", "0.01", *argv, "--out", str(tmp_path / "o")])
     line = _one_error_line(capsys, rc, EXIT_RESOURCE)
     assert "<= 0" not in line and "expected a larger budget" in line
+
+
+def test_a_blank_cache_variable_or_an_empty_home_is_named(monkeypatch):
+    # "  " made a folder of two spaces; HOME="" put the cache in /.cache/pointcal
+    from catalog.errors import InputError
+    from catalog.paths import cache_dir
+
+    monkeypatch.setenv("POINTCAL_CACHE_DIR", "  ")
+    with pytest.raises(InputError, match="POINTCAL_CACHE_DIR='  ': blank"):
+        cache_dir()
+    monkeypatch.delenv("POINTCAL_CACHE_DIR")
+    monkeypatch.setenv("HOME", "")
+    with pytest.raises(InputError, match="HOME is empty"):
+        cache_dir()
+
+
+def test_temporaries_of_killed_cache_writes_are_removed_when_old(tmp_path):
+    import time
+
+    from planner.usability import _remove_stale_temporaries
+
+    old, new = tmp_path / ".e5ea1234.tmp.npz", tmp_path / ".f00d5678.tmp.npz"
+    for p in (old, new):
+        p.write_bytes(b"x" * 100)
+    hour_ago = time.time() - 7200
+    os.utime(old, (hour_ago, hour_ago))
+    _remove_stale_temporaries(tmp_path)
+    assert not old.exists() and new.exists()  # (a fresh one may be another run's)

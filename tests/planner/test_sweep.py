@@ -1267,3 +1267,11 @@ def test_run_sweep_takes_a_path_or_an_astropy_table_as_plan_weekly_does(cli_inpu
     ref = plan_weekly(cat_path, strategies[0], "planck-hfi-857", model, rho_deg=0.0)
     for res in (by_path, by_table):
         assert float(res.table["total"].iloc[0]) == pytest.approx(ref.summary["total"], rel=1e-12)
+
+
+def test_resume_over_an_unreadable_manifest_says_so(tmp_path):
+    # it said "computed with other inputs (differs: <every key>)"
+    run(tmp_path, strategies=grid()[:2], report=False)
+    (tmp_path / "out" / "parts" / "manifest.json").write_text('{"catal')
+    with pytest.raises(InputError, match=r"manifest.json is unreadable"):
+        run(tmp_path, strategies=grid()[:3], resume=True, report=False)
