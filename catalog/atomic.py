@@ -206,7 +206,8 @@ class OutputSet:
     """The files of one command's run into one folder (see :func:`output_set`)."""
 
     def __init__(self, out: Path, immediate: Iterable[str] = (), defer: bool = True):
-        self.out = Path(out).absolute()
+        # (normalised: "../reports" and its absolute spelling are one folder)
+        self.out = Path(os.path.normpath(Path(out).absolute()))
         self.immediate = tuple(self.out / d for d in immediate) if defer else (self.out,)
         self._pending: dict[Path, Path] = {}  # target -> staged temporary file
         self._created: list[Path] = []
@@ -381,6 +382,8 @@ class OutputSet:
         q = Path(os.path.normpath(p.absolute()))
         try:
             q.relative_to(self.out)
+            # (with symlinks followed: a linked sub-folder may lead anywhere)
+            Path(os.path.realpath(q)).relative_to(os.path.realpath(self.out))
         except ValueError:
             return None
         return q if q != self.out else None
@@ -434,6 +437,23 @@ class OutputSet:
                 f"output folder {self.out}: cannot write ({exc.strerror}); the previous "
                 "output set is untouched"
             ) from None
+        with _signals_held():  # (the renames through to the journal's removal, whole)
+            self._rename_all(pairs)
+            self._pending.clear()
+            # Members of the previous set that this run did not write (e.g. a report.html
+            # after a run with --no-report) would describe another run: removed.
+            for rel in stale:
+                with contextlib.suppress(OSError):
+                    (self.out / rel).unlink()
+            if members:
+                with contextlib.suppress(OSError):
+                    mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
+                    mtmp.write_text(json.dumps(members), encoding="utf-8")
+                    os.replace(mtmp, self._manifest)
+            with contextlib.suppress(OSError):
+                journal.unlink()
+
+    def _rename_all(self, pairs) -> None:
         for i, (tmp, target) in enumerate(pairs):
             try:
                 os.replace(tmp, target)
@@ -447,19 +467,6 @@ class OutputSet:
                     f"{self.out} is incomplete: {left} not yet in place (kept, with the "
                     "journal); the next pointcal run into this folder completes it"
                 ) from None
-        self._pending.clear()
-        # Members of the previous set that this run did not write (e.g. a report.html after
-        # a run with --no-report) would describe another run: removed.
-        for rel in stale:
-            with contextlib.suppress(OSError):
-                (self.out / rel).unlink()
-        if members:
-            with contextlib.suppress(OSError):
-                mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
-                mtmp.write_text(json.dumps(members), encoding="utf-8")
-                os.replace(mtmp, self._manifest)
-        with contextlib.suppress(OSError):
-            journal.unlink()
 
     def _refuse_unreplaceable(self) -> None:
         """Before any rename: every target must be a file (or absent) in a writable folder,
@@ -487,6 +494,35 @@ class OutputSet:
         for d in sorted(set(self._created), key=lambda p: len(p.parts), reverse=True):
             with contextlib.suppress(OSError):
                 d.rmdir()
+
+
+@contextlib.contextmanager
+def _signals_held() -> Iterator[None]:
+    """Ctrl-C and SIGTERM wait until the block ends (a commit's renames, milliseconds):
+    interrupted half-way, a set would be half old, half new.  The signals that arrive are
+    handed to the handlers they would have reached, once the block is done."""
+    import signal  # noqa: PLC0415
+
+    if threading.current_thread() is not threading.main_thread():
+        yield  # (handlers can only be set from the main thread, which runs them)
+        return
+    got: list = []
+    saved = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        saved[sig] = signal.getsignal(sig)
+        signal.signal(sig, lambda signum, frame: got.append((signum, frame)))
+    try:
+        yield
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+        if got:
+            signum, frame = got[0]
+            handler = saved[signum]
+            if callable(handler):
+                handler(signum, frame)  # (Ctrl-C: KeyboardInterrupt, raised here)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)
 
 
 @contextlib.contextmanager
@@ -530,7 +566,15 @@ def output_set(
     with _active_lock:
         # a set inside a set of this run on the same folder (run's catalogue, written in
         # place, built as one set): the outer set holds the lock and has cleaned the folder
-        nested = within and any(a.out == s.out for a in _active)
+        outer = [a for a in _active if a.out == s.out]
+        nested = within and bool(outer)
+        if nested and outer[-1].immediate != (s.out,):
+            # inside a deferred set the inner set's manifest would make the outer set's
+            # commit remove the inner set's files: only a set written in place can hold one
+            raise OutputError(
+                f"output folder {s.out}: a set within a deferred set of the same folder; "
+                "expected the outer set with defer=False"
+            )
     if not nested:
         s._acquire()
     failed = True

@@ -244,11 +244,16 @@ def _sexagesimal_deg(raw: _Raw, col: str, text: pd.Series, what: str, hours: boo
     the marks h m s / d (or °) ' " (``12h34m56.7s``, ``+18°59'24.4"``)."""
     body = text.str.strip()
     neg = body.str.startswith("-").to_numpy()
+    # one leading sign at most, and none inside ("12 -30 00" is no position)
+    signs_ok = (
+        ~body.str.match(r"^[+-][+-]").to_numpy()
+        & ~body.str.slice(1).str.contains(r"[+-]").to_numpy()
+    )
     parts = body.str.lstrip("+-").str.split(r"[\s:hdms°'′\"″]+", regex=True, expand=True)
     parts = parts.replace("", None)
     vals = np.zeros(len(text))
     scale = 1.0
-    ok = (body != "").to_numpy().copy()
+    ok = (body != "").to_numpy() & signs_ok
     for j in range(min(parts.shape[1], 3)):
         num = pd.to_numeric(parts[j], errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
         # the first field must be there; any field there must be a number, minutes and

@@ -131,10 +131,12 @@ def cell_label(v: float) -> str:
     """A heat-map cell's value as printed in it: two decimals as in the report's tables
     (10.01 read "10" with three significant digits, like an exact count), fewer for the
     few values of 100 and more that a cell has room for."""
-    a = abs(round(v, 2))  # (99.996 prints as 100.0, not the wider 100.00)
-    if a >= 1000:
-        return f"{v:.0f}"
-    return f"{v:.1f}" if a >= 100 else f"{v:.2f}"
+    # (the thresholds on the value as printed: 99.996 is "100.0", 999.96 is "1000")
+    if abs(round(v, 2)) < 100:
+        return f"{v:.2f}"
+    if abs(round(v, 1)) < 1000:
+        return f"{v:.1f}"
+    return f"{v:.0f}"
 
 
 def _num(x: float) -> str:

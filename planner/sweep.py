@@ -224,6 +224,12 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
         existing = []
     elif existing:
         old = None
+        if not manifest_path.exists():
+            raise InputError(
+                f"--resume: {parts_dir} holds part files but no manifest.json, so they "
+                "cannot be matched to these inputs; expected the folder of an earlier sweep "
+                "(its manifest.json beside the parts): run without --resume to start afresh"
+            )
         if manifest_path.exists():
             try:
                 old = json.loads(manifest_path.read_text())

@@ -109,11 +109,15 @@ def connect(scheduler=None, *, n_workers: int | None = None):
             f"--scheduler {addr!r}: expected a Dask scheduler address tcp://HOST:PORT (or "
             "HOST:PORT), or 'synchronous'"
         )
-    if sep and scheme in ("tls", "wss"):
+    if sep and scheme != "tcp":
+        why = (
+            f"the {scheme}:// protocol needs security settings this option cannot carry"
+            if scheme in ("tls", "wss")
+            else f"--scheduler takes tcp:// addresses (not {scheme}://)"
+        )
         raise UsageError(
-            f"--scheduler {addr!r}: the {scheme}:// protocol needs security settings this "
-            "option cannot carry; expected tcp://HOST:PORT (from Python, pass a connected "
-            "distributed.Client as scheduler)"
+            f"--scheduler {addr!r}: {why}; expected tcp://HOST:PORT (from Python, pass a "
+            "connected distributed.Client as scheduler)"
         )
     if not 1 <= int(port) <= 65535:
         raise UsageError(f"--scheduler {addr!r}: port {port} out of range (expected 1-65535)")

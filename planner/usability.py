@@ -283,16 +283,19 @@ def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) ->
         return model
     result = run_simulation(instrument, st, progress=progress)
     model = UsabilityModel.from_result(result)
+    from catalog.errors import OutputError  # noqa: PLC0415
+
     try:
         store_model(model, instrument, st, cache_dir)
-    except OSError as exc:
+    except (OSError, OutputError) as exc:
         # a cache that cannot be written costs the next run a simulation, not this run
         # its plan (the model is in hand)
         import warnings  # noqa: PLC0415
 
+        why = getattr(exc, "strerror", None) or str(exc)
+        where = getattr(exc, "filename", None) or model_path(instrument, st, cache_dir)
         warnings.warn(
-            f"the usability model was not cached ({exc.strerror or exc}: "
-            f"{exc.filename or model_path(instrument, st, cache_dir)}); the next run "
+            f"the usability model was not cached ({why}: {where}); the next run "
             "simulates it again (set POINTCAL_CACHE_DIR to a writable folder)",
             CacheNotWritten,
             stacklevel=2,

@@ -970,3 +970,64 @@ def test_temporaries_of_killed_cache_writes_are_removed_when_old(tmp_path):
     os.utime(old, (hour_ago, hour_ago))
     _remove_stale_temporaries(tmp_path)
     assert not old.exists() and new.exists()  # (a fresh one may be another run's)
+
+
+def test_recovery_works_for_a_folder_named_with_dot_dot(tmp_path, monkeypatch):
+    # "../W" kept its ".." in the set's path: every journal path looked "outside", and
+    # recovery dropped the unrenamed half of the set
+    _killed_mid_commit(tmp_path / "W", monkeypatch, {"a.txt": "A0", "b.txt": "B0"},
+                       {"a.txt": "A1", "b.txt": "B1"})  # fmt: skip
+    (tmp_path / "sub").mkdir()
+    monkeypatch.chdir(tmp_path / "sub")
+    with atomic.output_set("../W"):
+        pass
+    assert sorted(p.read_text() for p in (tmp_path / "W").glob("*.txt")) == ["A1", "B1"]
+
+
+def test_a_journal_through_a_linked_sub_folder_is_not_followed(tmp_path):
+    out, victim = tmp_path / "recv", tmp_path / "victim"
+    out.mkdir()
+    victim.mkdir()
+    (victim / "keep.txt").write_text("mine")
+    (victim / "gone.txt").write_text("mine too")
+    (out / "sub").symlink_to(victim)
+    (out / ".x.abcdefgh.tmp.txt").write_text("EVIL")
+    (out / ".pointcal-commit.json").write_text(
+        json.dumps({"pairs": [[".x.abcdefgh.tmp.txt", "sub/keep.txt"]], "stale": ["sub/gone.txt"]})
+    )
+    with atomic.output_set(out):
+        pass
+    assert (victim / "keep.txt").read_text() == "mine" and (victim / "gone.txt").is_file()
+
+
+def test_a_set_within_a_deferred_set_of_its_folder_is_refused(tmp_path):
+    # the inner set's manifest made the outer commit remove the inner set's files
+    with atomic.output_set(tmp_path / "n"):
+        with pytest.raises(OutputError, match="within a deferred set"):
+            with atomic.output_set(tmp_path / "n", within=True):
+                pass
+
+
+def test_ctrl_c_during_the_renames_waits_for_the_set_to_be_whole(tmp_path, monkeypatch):
+    import signal
+
+    out = tmp_path / "o"
+    with atomic.output_set(out):
+        atomic.atomic_write_text(out / "a.txt", "A0")
+        atomic.atomic_write_text(out / "b.txt", "B0")
+    real, sent = os.replace, []
+
+    def interrupted(src, dst):
+        if ".tmp" in str(src) and not sent:
+            sent.append(1)
+            os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C after the first rename began
+        return real(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with atomic.output_set(out):
+            atomic.atomic_write_text(out / "a.txt", "A1")
+            atomic.atomic_write_text(out / "b.txt", "B1")
+    monkeypatch.setattr(atomic.os, "replace", real)
+    assert (out / "a.txt").read_text() == "A1" and (out / "b.txt").read_text() == "B1"
+    assert not (out / ".pointcal-commit.json").exists()

@@ -215,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
             # the library's own notes (a cache it could not write) as one plain line
             from planner.usability import CacheNotWritten
 
+            # (shown as a note even under PYTHONWARNINGS=error: it is not a failure)
+            warnings.simplefilter("always", CacheNotWritten)
             shown = warnings.showwarning
 
             def note(message, category, *args, **kw):

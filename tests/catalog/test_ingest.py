@@ -1001,9 +1001,11 @@ def test_sexagesimal_positions_with_marks(tmp_path, ra, dec, ra_deg, dec_deg):
     got = load_pscz(p)
     assert got["ra_deg"].iloc[0] == pytest.approx(ra_deg, abs=1e-9)
     assert got["dec_deg"].iloc[0] == pytest.approx(dec_deg, abs=1e-9)
-    p.write_text('pscz_id,ra,dec\nG1,"12 75 00","+10 00 00"\n')
-    with pytest.raises(InputError, match=r"'12 75 00' is not a position"):
-        load_pscz(p)
+    for bad_ra, bad_dec in (("12 75 00", "+10 00 00"), ("12 -30 00", "+10 00 00"),
+                            ("12 30 00", "+-10 30 00")):  # fmt: skip
+        p.write_text(f'pscz_id,ra,dec\nG0,"01 00 00","+01 00 00"\nG1,"{bad_ra}","{bad_dec}"\n')
+        with pytest.raises(InputError, match=r"row 2, column (ra|dec): .* is not a position"):
+            load_pscz(p)
 
 
 def test_case_twins_are_refused_only_where_a_column_is_looked_up(tmp_path):

@@ -190,3 +190,4 @@ def test_curves_are_the_weekly_totals_on_a_log_axis():
 def test_a_cell_label_that_rounds_up_to_100_takes_the_shorter_form():
     assert report_svg.cell_label(99.996) == "100.0"
     assert report_svg.cell_label(99.994) == "99.99"
+    assert report_svg.cell_label(999.96) == "1000" and report_svg.cell_label(-999.96) == "-1000"

@@ -1275,3 +1275,16 @@ def test_resume_over_an_unreadable_manifest_says_so(tmp_path):
     (tmp_path / "out" / "parts" / "manifest.json").write_text('{"catal')
     with pytest.raises(InputError, match=r"manifest.json is unreadable"):
         run(tmp_path, strategies=grid()[:3], resume=True, report=False)
+
+
+def test_resume_over_parts_without_a_manifest_says_so(tmp_path):
+    run(tmp_path, strategies=grid()[:2], report=False)
+    (tmp_path / "out" / "parts" / "manifest.json").unlink()
+    with pytest.raises(InputError, match=r"holds part files but no manifest.json"):
+        run(tmp_path, strategies=grid()[:3], resume=True, report=False)
+
+
+def test_a_scheduler_of_another_protocol_is_a_usage_error():
+    # ucx:// reached Dask and failed there as an internal error (exit 1)
+    with pytest.raises(UsageError, match=r"takes tcp:// addresses \(not ucx://\)"):
+        sweep_dask.connect("ucx://127.0.0.1:8786")

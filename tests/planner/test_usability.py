@@ -512,3 +512,18 @@ def test_a_cache_that_cannot_be_written_costs_a_note_not_the_plan(tmp_path, monk
     with pytest.warns(usability.CacheNotWritten, match="not cached .*Operation not permitted"):
         m = usability.get_or_build(inst, usability.quick_settings(), cache_dir=tmp_path / "c")
     assert 0.0 <= float(m(100.0, 30.0, 0.0)) <= 1.0
+
+
+def test_a_cache_folder_that_is_not_writable_costs_a_note_too(tmp_path, monkeypatch):
+    # a read-only cache raised OutputError (not an OSError): exit 5 after the simulation
+    from catalog.errors import OutputError
+    from planner import usability
+
+    def refuse(*a, **k):
+        raise OutputError(f"output folder {tmp_path}/usability: not writable")
+
+    monkeypatch.setattr(usability, "store_model", refuse)
+    with pytest.warns(usability.CacheNotWritten, match="not writable"):
+        usability.get_or_build(
+            Instrument.load("planck-hfi-857"), usability.quick_settings(), cache_dir=tmp_path
+        )
