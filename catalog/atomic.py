@@ -357,10 +357,7 @@ class OutputSet:
                     with contextlib.suppress(OSError):
                         old.unlink()
             if isinstance(members, list) and all(self._inside(m) for m in members):
-                with contextlib.suppress(OSError):
-                    mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
-                    mtmp.write_text(json.dumps(members), encoding="utf-8")
-                    os.replace(mtmp, self._manifest)
+                self._write_manifest(members)
             with contextlib.suppress(OSError):
                 journal.unlink()
         for root, _dirs, files in os.walk(self.out):
@@ -446,12 +443,16 @@ class OutputSet:
                 with contextlib.suppress(OSError):
                     (self.out / rel).unlink()
             if members:
-                with contextlib.suppress(OSError):
-                    mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
-                    mtmp.write_text(json.dumps(members), encoding="utf-8")
-                    os.replace(mtmp, self._manifest)
+                self._write_manifest(members)
             with contextlib.suppress(OSError):
                 journal.unlink()
+
+    def _write_manifest(self, members: list[str]) -> None:
+        """Record the set's files beside the folder (atomically; best effort)."""
+        with contextlib.suppress(OSError):
+            mtmp = self._manifest.with_name(f"{self._manifest.name}.{os.getpid()}")
+            mtmp.write_text(json.dumps(members), encoding="utf-8")
+            os.replace(mtmp, self._manifest)
 
     def _rename_all(self, pairs) -> None:
         for i, (tmp, target) in enumerate(pairs):

@@ -128,6 +128,21 @@ def _row_error(where: str, df: pd.DataFrame, bad: np.ndarray, col: str, expected
     return InputError(f"{where}: row {i + 1}, column {col}: {val}; expected {expected}{more}")
 
 
+def is_number_text(text: str) -> bool:
+    """Whether ``text`` reads as a number (``"7.5"``, ``"1e3"``, ``"nan"``).
+
+    Examples
+    --------
+    >>> is_number_text("7.5"), is_number_text("precession")
+    (True, False)
+    """
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def refuse_repeated_names(names: pd.Series, where: str, column: str) -> None:
     """Raise :class:`InputError` when a source name appears more than once (the first
     such name and up to five of its rows are named: the series' index, 0-based, is the

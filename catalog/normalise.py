@@ -14,7 +14,7 @@ import re
 import numpy as np
 import pandas as pd
 
-from catalog.checks import refuse_repeated_names
+from catalog.checks import is_number_text, refuse_repeated_names
 from catalog.errors import InputError
 from catalog.readers import _Raw
 
@@ -211,7 +211,7 @@ def _angle_deg(raw: _Raw, col: str, what: str, *, hours: bool) -> np.ndarray:
     if not pd.api.types.is_numeric_dtype(s.dtype):
         text = _as_str(s)
         first = text[text != ""]
-        if len(first) and _SEXAGESIMAL.match(first.iloc[0]) and not _is_number(first.iloc[0]):
+        if len(first) and _SEXAGESIMAL.match(first.iloc[0]) and not is_number_text(first.iloc[0]):
             return _sexagesimal_deg(raw, col, text, what, hours)
     unit = raw.unit(col)
     vals = _numeric(raw, col, f"{what} in degrees (or in the column's angle unit)")
@@ -229,14 +229,6 @@ def _angle_deg(raw: _Raw, col: str, what: str, *, hours: bool) -> np.ndarray:
             f"deg or rad{', or h' if hours else ''})"
         ) from None
     return vals * factor
-
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
 
 
 def _sexagesimal_deg(raw: _Raw, col: str, text: pd.Series, what: str, hours: bool):

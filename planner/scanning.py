@@ -638,14 +638,6 @@ def _import_python(spec: str, params: dict, base: Path | None = None) -> PythonS
     return PythonStrategy(obj, source=source, **params)
 
 
-def _is_number_text(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
-
-
 def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
     """Build a strategy from a TOML mapping (``class``/``python`` + ``[params]``)."""
     file_params = dict(data.get("params", {}))
@@ -656,9 +648,11 @@ def _from_mapping(data: dict, params: dict, where: str) -> ScanningStrategy:
                 f"{where}: both class = {data['class']!r} and python = {data['python']!r}; "
                 "expected one of them"
             )
+        from catalog.checks import is_number_text  # noqa: PLC0415
+
         preset = where.startswith(str(PRESET_DIR))
         for key, value in file_params.items():
-            if isinstance(value, str) and _is_number_text(value):
+            if isinstance(value, str) and is_number_text(value):
                 # a number written as text is a typo, and user code would get the text (or
                 # silently convert it); other text is the class's own (a mode name)
                 raise InputError(
