@@ -1008,9 +1008,12 @@ def test_a_set_within_a_deferred_set_of_its_folder_is_refused(tmp_path):
                 pass
 
 
-def test_ctrl_c_during_the_renames_waits_for_the_set_to_be_whole(tmp_path, monkeypatch):
+def test_ctrl_c_during_the_renames_waits_for_the_set_to_be_whole(tmp_path, monkeypatch, request):
     import signal
 
+    # Ctrl-C as in a terminal (a background job of a script starts with SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    request.addfinalizer(lambda: signal.signal(signal.SIGINT, previous))
     out = tmp_path / "o"
     with atomic.output_set(out):
         atomic.atomic_write_text(out / "a.txt", "A0")
