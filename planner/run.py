@@ -214,6 +214,12 @@ def run_main(
     if task is not None:
         progress.remove_task(task)
     paths = write_weekly_outputs(result, out / "ecliptic")
+    from planner.availability import beyond_gap_warning
+
+    # (an instrument whose step_arcmin is far from the hourly ring's step: P_use extrapolated)
+    gap_warning = beyond_gap_warning(result)
+    if gap_warning:
+        warning = f"{warning}; {gap_warning}" if warning else gap_warning
 
     s = result.summary
     sky_used = str(s.get("sky", catalog.attrs.get("sky", "unknown")))

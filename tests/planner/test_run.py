@@ -8,6 +8,7 @@ model once for the module; the other tests reuse them.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -201,3 +202,16 @@ def test_cli_run_builds_into_a_new_catalogue_folder(first_run, monkeypatch, caps
     assert doc["total"] == pytest.approx(info["total"])  # same sky, same plan
     assert (cats / "calibrators.parquet").is_file()
     assert not [p for p in (tmp_path / "rep").rglob(".*")]  # no staging leftovers
+
+
+def test_run_warns_when_its_scans_are_wider_than_the_model_simulated(first_run, tmp_path):
+    # an instrument whose step_arcmin is a fifth of the hourly ring's 2.46': its model's
+    # widest simulated gap is ~0.8', so the plan's P_use is extrapolated; run said nothing
+    root, _ = first_run
+    text = Path(run.__file__).parent / "presets" / "instruments" / "planck-hfi-857.toml"
+    toml = tmp_path / "fine-step.toml"
+    toml.write_text(text.read_text().replace("step_arcmin = 2.5", "step_arcmin = 0.5"))
+    assert "step_arcmin = 0.5" in toml.read_text()
+    info = run.run_main(tmp_path / "reports", sky="synthetic", quick=True,
+                        catalog_dir=root / "catalogs", instrument=str(toml), n_rows=N_ROWS)  # fmt: skip
+    assert "scan gap wider than the usability model simulated" in (info["warning"] or "")
