@@ -509,19 +509,15 @@ def test_figures_of_a_synthetic_sky_carry_the_mark_themselves(monkeypatch, sky):
     real = report_html._png
 
     def keep(fig, synthetic=False):
+        png = real(fig, synthetic)  # (the figure as saved: its texts after _png)
         marks.append(report_html.SYNTHETIC_MARK in [t.get_text() for t in fig.texts])
-        return real(fig, synthetic)
+        return png
 
     monkeypatch.setattr(report_html, "_png", lambda fig, synthetic=False: keep(fig, synthetic))
     monkeypatch.setattr(report_weekly, "_png", lambda fig, synthetic=False: keep(fig, synthetic))
     report_weekly.render_weekly_report(fake_weekly_result(sky=sky))
-    assert len(marks) >= 3
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure()
-    real(fig, True)
-    assert report_html.SYNTHETIC_MARK in [t.get_text() for t in fig.texts]
-    assert not any(marks) if sky == "iras" else True
+    # every figure of the page, and only on the synthetic sky
+    assert len(marks) >= 3 and marks == [sky == "synthetic"] * len(marks)
 
 
 def test_a_sinusoidal_report_names_its_parameters():
