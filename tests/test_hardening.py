@@ -881,14 +881,22 @@ def test_real_ctrl_c_on_the_console_script(tmp_path, sig_name, code, word):
         pytest.skip("the pointcal console script is not installed beside this Python")
     out = tmp_path / "sim"
     lock = tmp_path / ".sim.pointcal-lock"
-    env = dict(os.environ, POINTCAL_CACHE_DIR=str(tmp_path / "cache"))
+    # PYTHONFAULTHANDLER: should the run not stop, SIGABRT makes it print every thread's
+    # stack, so that a failure says where it was
+    env = dict(os.environ, POINTCAL_CACHE_DIR=str(tmp_path / "cache"), PYTHONFAULTHANDLER="1")
+
+    def as_a_terminal_child():
+        # a background child of a non-interactive shell inherits SIGINT ignored, and a
+        # child inherits its parent's blocked signals: a terminal's child has neither
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+
     proc = subprocess.Popen(
         [exe, "simulate", "--out", str(out), "--realisations", "400"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
-        # a background child of a non-interactive shell would inherit SIGINT ignored
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=as_a_terminal_child,
     )
     try:
         # "simulating ..." is printed once the run holds its output folder (its lock):
@@ -898,7 +906,18 @@ def test_real_ctrl_c_on_the_console_script(tmp_path, sig_name, code, word):
             first + proc.communicate()[1].decode()
         )
         proc.send_signal(getattr(signal, sig_name))
-        _, err = proc.communicate(timeout=120)  # a hang guard, not a timing assertion
+        try:
+            _, err = proc.communicate(timeout=120)  # a hang guard, not a timing assertion
+        except subprocess.TimeoutExpired:
+            status = Path(f"/proc/{proc.pid}/status")
+            masks = (
+                [ln for ln in status.read_text().splitlines() if ln.startswith(("Sig", "Shd"))]
+                if status.exists()
+                else []
+            )
+            proc.send_signal(signal.SIGABRT)
+            dump = proc.communicate(timeout=60)[1].decode(errors="replace")
+            pytest.fail(f"no exit 120 s after {sig_name}; signal masks {masks}; stacks:\n{dump}")
     finally:
         if proc.poll() is None:
             proc.kill()
