@@ -164,6 +164,25 @@ class ScanningStrategy:
             )
         return z
 
+    def widest_step_arcmin(self, mission_days: float = MISSION_DAYS) -> float:
+        """The largest angle between the spin axes of consecutive rings (arcmin).
+
+        A passage's cross-scan gap is this step times ``|cos psi|`` at most, so a strategy
+        whose widest step stays within the usability model's widest simulated gap has no
+        passage beyond it.
+
+        Examples
+        --------
+        >>> round(Ecliptic(ring_hours=1.0).widest_step_arcmin(30), 3)  # 0.9856 deg/day
+        2.464
+        """
+        z = self.ring_axes(mission_days)
+        if len(z) < 2:
+            return 0.0
+        # the chord is exact where arccos of the dot product loses digits (steps ~1e-3 rad)
+        chord = np.linalg.norm(np.diff(z, axis=0), axis=1).max()
+        return float(np.degrees(2.0 * np.arcsin(min(chord / 2.0, 1.0))) * 60.0)
+
     def at_start(self, start) -> ScanningStrategy:
         """This strategy started at date ``start`` (sets ``start_lon_deg``; None = as is)."""
         if start is None:

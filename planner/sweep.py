@@ -479,6 +479,8 @@ def run_sweep(
         "usability_settings_hash": str(getattr(model, "settings_hash", "")),
         "usability_code_version": str(getattr(model, "code_version", "")),
         "by_rho_requirement": aggregate(table),
+        # strategies whose ring steps are wider than the model's widest simulated gap
+        "beyond_simulated_gap": steps_beyond_simulated_gap(strategies, model, mission_days),
         "provenance": prov,
         "n_computed": len(missing),
         "n_crossing_computations": len(todo),
@@ -531,6 +533,73 @@ def run_sweep(
             "tables_thread_cpu_s": c_tables,
             "tail_main_thread_cpu_s": time.thread_time() - c_main,
         },
+    )
+
+
+def steps_beyond_simulated_gap(strategies: Sequence, model, mission_days: float) -> dict:
+    """Which strategies step wider than the usability model's widest simulated scan gap.
+
+    A passage's gap is its ring step times ``|cos psi|``, so only a strategy whose widest
+    step (:meth:`~planner.scanning.ScanningStrategy.widest_step_arcmin`) exceeds the
+    model's widest gap can have passages whose ``P_use`` is extrapolated (towards 0).
+
+    Returns
+    -------
+    dict
+        ``n_strategies`` (those that step wider), ``strategies`` (their keys, the first
+        20), ``widest_step_arcmin`` (over them; None when there are none) and
+        ``widest_simulated_gap_arcmin`` (None for a model without a gap axis, when nothing
+        is checked).
+    """
+    ratio = getattr(model, "widest_gap_ratio", None)
+    s0 = getattr(model, "step_arcmin", None)
+    out = {"n_strategies": 0, "strategies": [], "widest_step_arcmin": None}
+    if ratio is None or s0 is None:
+        return {**out, "widest_simulated_gap_arcmin": None}
+    limit = float(ratio) * float(s0)
+    wide = {}
+    for s in strategies:
+        if _steps_within(s, limit):
+            continue
+        step = s.widest_step_arcmin(mission_days)
+        if step > limit * (1 + 1e-9):
+            wide[strategy_key(s)] = step
+    return {
+        "n_strategies": len(wide),
+        "strategies": list(wide)[:20],
+        "widest_step_arcmin": max(wide.values()) if wide else None,
+        "widest_simulated_gap_arcmin": limit,
+    }
+
+
+def _steps_within(strategy, limit_arcmin: float) -> bool:
+    """True when a built-in strategy's steps provably stay within ``limit_arcmin``: the
+    sinusoid's largest speed is its drift rate times ``sqrt(1 + (A n)^2)`` (at ``beta = 0``,
+    where ``d beta / d lambda = A n``), with a margin for the rings' finite length."""
+    from planner.scanning import Ecliptic, Sinusoidal
+
+    if type(strategy) not in (Ecliptic, Sinusoidal):
+        return False  # a user's trajectory: measured from its ring axes
+    p = strategy.params
+    drift_arcmin = abs(float(p["rate_deg_per_day"])) * strategy.ring_hours / 24.0 * 60.0
+    a_n = np.radians(float(p.get("amplitude_deg", 0.0))) * float(p.get("periods", 0.0))
+    return drift_arcmin * np.sqrt(1.0 + a_n**2) * 1.001 <= limit_arcmin
+
+
+def sweep_gap_warning(summary: Mapping) -> str | None:
+    """A warning line when some of a sweep's strategies step wider than its usability
+    model simulated, else None."""
+    b = summary.get("beyond_simulated_gap") or {}
+    n = b.get("n_strategies") or 0
+    if not n:
+        return None
+    first = ", ".join(b["strategies"][:3]) + (", ..." if n > 3 else "")
+    return (
+        f"{n:,} of {summary.get('n_strategies', 0):,} strategies step up to "
+        f"{b['widest_step_arcmin']:.2f}' between rings, wider than the widest scan gap the "
+        f"usability model simulated ({b['widest_simulated_gap_arcmin']:.2f}') ({first}): "
+        "their passages across those steps get an extrapolated P_use (towards 0); "
+        "compare them with care, or simulate an instrument whose step_arcmin is closer"
     )
 
 
@@ -630,6 +699,7 @@ __all__ = [
     "read_part",
     "run_sweep",
     "sinusoidal_grid",
+    "steps_beyond_simulated_gap",
     "strategy_counts",
     "strategy_key",
     "strategy_labels",
@@ -637,6 +707,7 @@ __all__ = [
     "strategy_params",
     "summarise_weekly",
     "summary_table",
+    "sweep_gap_warning",
     "table_counts",
     "usable_sources",
     "weekly_counts",

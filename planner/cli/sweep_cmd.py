@@ -204,6 +204,11 @@ def add_sweep(plan_app: typer.Typer) -> None:
         finally:
             if client is not None:
                 client.close()
+        from planner.sweep import sweep_gap_warning
+
+        gap_warning = sweep_gap_warning(res.summary)
+        if gap_warning:
+            err_console.print(f"[bold yellow]warning: {gap_warning}[/]", highlight=False)
         if json_out:
             print_json(res.summary)
             return

@@ -1288,3 +1288,88 @@ def test_a_scheduler_of_another_protocol_is_a_usage_error():
     # ucx:// reached Dask and failed there as an internal error (exit 1)
     with pytest.raises(UsageError, match=r"takes tcp:// addresses \(not ucx://\)"):
         sweep_dask.connect("ucx://127.0.0.1:8786")
+
+
+# --------------------------------------------------------------------------------------
+# ring steps wider than the usability model simulated
+# --------------------------------------------------------------------------------------
+class _GapModel:
+    """Only what the gap check reads: the simulated step and the widest gap's ratio."""
+
+    step_arcmin = 2.5
+    widest_gap_ratio = 1.6  # widest simulated gap 4.0'
+
+
+def test_widest_step_is_the_drift_times_the_ring_on_the_ecliptic():
+    from planner.scanning import Ecliptic
+
+    for hours, rate in ((1.0, 0.9856), (2.0, 0.9856), (0.5, 1.5)):
+        got = Ecliptic(ring_hours=hours, rate_deg_per_day=rate).widest_step_arcmin(20)
+        assert got == pytest.approx(rate * hours / 24 * 60, rel=1e-9)
+
+
+@pytest.mark.parametrize("a_deg, n", [(10, 1), (10, 8), (5, 12), (3, 4)])
+def test_widest_sinusoidal_step_is_its_largest_speed(a_deg, n):
+    # beta = A sin(n lambda + phi): the speed along the trajectory, per unit of lambda, is
+    # sqrt(cos^2 beta + (A n cos(n lambda + phi))^2), largest (sqrt(1 + (A n)^2)) where
+    # beta = 0; a year passes there, and the sampled step is that speed over one ring
+    got = Sinusoidal(a_deg, n, 30).widest_step_arcmin()
+    expected = 0.9856 / 24 * 60 * np.sqrt(1 + (np.radians(a_deg) * n) ** 2)
+    assert got == pytest.approx(expected, rel=1e-3)
+
+
+def test_the_shortcut_bound_never_misses_a_wide_strategy():
+    # _steps_within skips the sampled measurement: it must never call a strategy within
+    # the limit when its measured steps exceed it
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        a, n, phi = rng.uniform(0, 10), rng.uniform(1, 14), rng.uniform(0, 360)
+        hours = rng.choice([0.5, 1.0, 2.0])
+        s = Sinusoidal(a, n, phi, ring_hours=hours)
+        step = s.widest_step_arcmin(365.25)
+        for limit in (0.99 * step, step * 1.0005):
+            if sweep._steps_within(s, limit):
+                assert step <= limit
+
+
+def test_sweep_names_the_strategies_that_step_wider_than_simulated():
+    from planner.scanning import PythonStrategy
+
+    class Fast:  # the ecliptic at twice the drift: 4.93' per hourly ring
+        def spin_axis(self, t):
+            lon = np.radians(2 * 0.9856 * np.asarray(t, float))
+            return np.stack([np.cos(lon), np.sin(lon), 0 * lon], axis=-1)
+
+    grid = [Sinusoidal(10, 1, 0), Sinusoidal(10, 8, 0), PythonStrategy(Fast, "fast")]
+    got = sweep.steps_beyond_simulated_gap(grid, _GapModel(), 365.25)
+    # A n = 1.40 rad: sqrt(1 + 1.95) x 2.46' = 4.23' > 4.0'; A n = 0.17: 2.50' < 4.0'
+    assert got["n_strategies"] == 2 and got["widest_simulated_gap_arcmin"] == 4.0
+    assert got["strategies"] == [sweep.strategy_key(grid[1]), sweep.strategy_key(grid[2])]
+    assert got["widest_step_arcmin"] == pytest.approx(2 * 2.464, rel=1e-3)
+    text = sweep.sweep_gap_warning({"n_strategies": 3, "beyond_simulated_gap": got})
+    assert text.startswith("2 of 3 strategies step up to 4.93'") and "(4.00')" in text
+    within = sweep.steps_beyond_simulated_gap(grid[:1], _GapModel(), 365.25)
+    assert within["n_strategies"] == 0 and within["widest_step_arcmin"] is None
+    assert sweep.sweep_gap_warning({"n_strategies": 1, "beyond_simulated_gap": within}) is None
+    # a model without a gap axis: nothing to compare with
+    assert sweep.steps_beyond_simulated_gap(grid, object(), 365.25)["n_strategies"] == 0
+
+
+def test_cli_sweep_warns_of_steps_wider_than_simulated(cli_inputs, tmp_path, capsys):
+    from planner.usability import UsabilityModel
+
+    cat_path, model_path = cli_inputs
+    model = UsabilityModel.load(model_path)
+    widest = model.widest_gap_ratio * model.step_arcmin
+    # periods chosen so that A n takes the hourly step past the widest simulated gap
+    n_fast = int(np.ceil(np.sqrt((widest / 2.464) ** 2 - 1) / np.radians(10))) + 1
+    args = ["plan", "sweep", "--catalog", str(cat_path), "--usability", str(model_path),
+            "--amplitude-deg", "10", "--periods", f"1,{n_fast}", "--phase-deg", "0",
+            "--mission-days", "30", "--scheduler", "synchronous", "--out",
+            str(tmp_path / "s"), "--json"]  # fmt: skip
+    rc, stdout, err = cli(args, capsys)
+    assert rc == 0, err
+    doc = json.loads(stdout)
+    assert doc["beyond_simulated_gap"]["n_strategies"] == 1
+    flat = " ".join(err.split())
+    assert "warning: 1 of 2 strategies step up to" in flat and f"({widest:.2f}')" in flat
