@@ -523,6 +523,7 @@ def plan_weekly(
     )
     model_settings_hash = getattr(model, "settings_hash", None)
     beyond, widest_arcmin = _beyond_simulated_gap(xc, model)
+    above, top_snr = _above_top_snr(xc, model)
     from catalog.provenance import galaxy_sed_model, version_info  # noqa: PLC0415
 
     provenance = {
@@ -558,6 +559,9 @@ def plan_weekly(
             # passages whose scan gap is wider than the model simulated (P_use extrapolated)
             "n_passages_beyond_simulated_gap": beyond,
             "widest_simulated_gap_arcmin": widest_arcmin,
+            # passages brighter than the model's top SNR node (P_use held there)
+            "n_passages_above_top_snr": above,
+            "top_simulated_snr": top_snr,
             "n_rings": int(xc.attrs.get("n_rings", 0)),
             "n_weeks": int(len(weekly)),
             "reach_arcmin": xc.attrs.get("reach_arcmin"),
@@ -577,7 +581,55 @@ def plan_weekly(
         instrument=getattr(instrument, "name", str(instrument)),
         channel=channel,
     )
-    return WeeklyResult(weekly=weekly, crossings=xc, summary=summary, provenance=provenance)
+    result = WeeklyResult(weekly=weekly, crossings=xc, summary=summary, provenance=provenance)
+    import warnings  # noqa: PLC0415
+
+    # (the CLI prints these itself, as "warning:" lines)
+    for text in model_range_warnings(result):
+        warnings.warn(text, ModelRangeWarning, stacklevel=2)
+    return result
+
+
+class ModelRangeWarning(UserWarning):
+    """Some passages of a plan lie where the usability model was not simulated (a scan
+    gap wider than its widest, an SNR above its top node): their ``P_use`` is
+    extrapolated or held, and the plan's totals are less certain there."""
+
+
+def _above_top_snr(xc: pd.DataFrame, model) -> tuple[int | None, float | None]:
+    """How many passages have an SNR above the model's top node, and that node;
+    ``(None, None)`` for a model without an SNR axis (e.g. a test double)."""
+    snr_axis = getattr(model, "snr", None)
+    if snr_axis is None or not np.size(snr_axis):
+        return None, None
+    top = float(np.max(snr_axis))
+    if not len(xc):
+        return 0, top
+    snr = xc[snr_column(xc)].to_numpy(float)
+    return int(np.count_nonzero(snr > top * (1 + 1e-9))), top
+
+
+def above_top_snr_warning(result) -> str | None:
+    """A warning line when any passage of a plan is brighter than its usability model's
+    top SNR node, else None: their ``P_use`` is held at the top node's value, a lower bound
+    that at large roll can be far below the bright sources' real usability."""
+    st = result.provenance.get("settings", {})
+    n, total = st.get("n_passages_above_top_snr"), st.get("n_passages") or 0
+    if not n:
+        return None
+    return (
+        f"{n:,} of {total:,} passages are brighter than the usability model's top SNR "
+        f"({st['top_simulated_snr']:g}): their P_use is held at its value there (a lower "
+        "bound; at large roll the bright sources' usability still rises with SNR); "
+        "simulate a model whose SNR grid reaches them (`pointcal simulate --snr ...`)"
+    )
+
+
+def model_range_warnings(result) -> list[str]:
+    """The plan's warnings about passages outside its usability model's range: scan gaps
+    wider than simulated (:func:`beyond_gap_warning`), SNRs above the top node
+    (:func:`above_top_snr_warning`)."""
+    return [w for w in (beyond_gap_warning(result), above_top_snr_warning(result)) if w]
 
 
 def _beyond_simulated_gap(xc: pd.DataFrame, model) -> tuple[int | None, float | None]:
@@ -684,10 +736,15 @@ __all__ = [
     "GALACTIC_SPREAD_MODES",
     "PHASE_COLUMNS",
     "SUMMARY_KEYS",
+    "ModelRangeWarning",
     "WeeklyResult",
+    "above_top_snr_warning",
+    "beyond_gap_warning",
+    "catalog_frame",
     "check_model",
     "evaluate_p_use",
     "load_catalog",
+    "model_range_warnings",
     "n_weeks_for",
     "plan_weekly",
     "snr_column",

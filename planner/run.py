@@ -203,23 +203,27 @@ def run_main(
     task = None
     if progress is not None and hasattr(progress, "add_task"):
         task = progress.add_task("plan: ecliptic, rho = 0", total=len(catalog))
-    result = plan_weekly(
-        catalog,
-        Ecliptic(),
-        inst,
-        model,
-        rho_deg=0.0,
-        progress=(progress, task) if task is not None else None,
-    )
+    import warnings  # noqa: PLC0415
+
+    from planner.availability import ModelRangeWarning, model_range_warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ModelRangeWarning)  # (joined into the run's warning)
+        result = plan_weekly(
+            catalog,
+            Ecliptic(),
+            inst,
+            model,
+            rho_deg=0.0,
+            progress=(progress, task) if task is not None else None,
+        )
     if task is not None:
         progress.remove_task(task)
     paths = write_weekly_outputs(result, out / "ecliptic")
-    from planner.availability import beyond_gap_warning
-
-    # (an instrument whose step_arcmin is far from the hourly ring's step: P_use extrapolated)
-    gap_warning = beyond_gap_warning(result)
-    if gap_warning:
-        warning = f"{warning}; {gap_warning}" if warning else gap_warning
+    # (an instrument whose step_arcmin is far from the hourly ring's step: P_use
+    # extrapolated; sources brighter than the model's top SNR: P_use held there)
+    for text in model_range_warnings(result):
+        warning = f"{warning}; {text}" if warning else text
 
     s = result.summary
     sky_used = str(s.get("sky", catalog.attrs.get("sky", "unknown")))

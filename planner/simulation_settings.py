@@ -47,26 +47,49 @@ DEFAULT_GAP_EXT_RATIOS = (1.1, 1.2, 1.3, 1.45, 1.6)
 #: SNR values the headline table, the per-SNR plots and the contour data report.
 DEFAULT_REPORT_SNR = (50.0, 100.0, 200.0, 400.0)
 
-#: Nodes per factor of two in SNR of the default grid.
+#: Nodes per factor of two in SNR of the default grid, up to ``SNR_DENSE_TOP``.
 SNR_NODES_PER_OCTAVE = 10
 
+#: Nodes per factor of two above ``SNR_DENSE_TOP``, up to ``SNR_TOP``: there ``P_use`` is a
+#: smooth, slowly rising curve (at large roll it still rises from SNR 400 to ~10^4).
+SNR_BRIGHT_NODES_PER_OCTAVE = 3
 
-def default_snr_grid(lo: float = 5.0, hi: float = 400.0) -> tuple[float, ...]:
+#: Where the default grid's dense part ends (the top of the 2003 study's SNR range).
+SNR_DENSE_TOP = 400.0
+
+#: The default grid's top node: the brightest calibrators of the 857 GHz channel reach
+#: SNR ~10^4; above it P_use is held at the top node's value (a lower bound; the planner
+#: counts and reports the passages there).
+SNR_TOP = 25600.0
+
+
+def default_snr_grid(
+    lo: float = 5.0, hi: float = SNR_TOP, dense_hi: float = SNR_DENSE_TOP
+) -> tuple[float, ...]:
     """The default SNR axis: ``lo`` (the detection limit), then geometric nodes
-    ``50 x 2^(k/10)`` from just above ``lo`` up to ``hi`` (so 50, 100, 200 and 400 are
-    nodes).  Ten nodes per octave keep the change of the phase-averaged ``P_use``
-    between adjacent nodes below 0.05 (docs/simulation.md, "The faint end").
+    ``50 x 2^(k/10)`` from just above ``lo`` up to ``dense_hi`` (so 50, 100, 200 and 400
+    are nodes), then ``dense_hi x 2^(k/3)`` up to ``hi``.
+
+    Ten nodes per octave keep the change of the phase-averaged ``P_use`` between adjacent
+    nodes below 0.05 at the faint end; above ``dense_hi`` three per octave keep the error
+    of interpolating it below 0.01 (docs/simulation.md, "The faint end" and "The bright
+    end").
 
     Examples
     --------
     >>> g = default_snr_grid()
-    >>> g[0], g[-1], len(g), 50.0 in g
-    (5.0, 400.0, 64, True)
+    >>> g[0], g[-1], len(g), 50.0 in g, 400.0 in g
+    (5.0, 25600.0, 82, True, True)
     """
     n = SNR_NODES_PER_OCTAVE
+    top = min(float(hi), float(dense_hi))
     k0 = int(np.floor(n * np.log2(lo / 50.0))) + 1
-    k1 = int(np.floor(n * np.log2(hi / 50.0) + 1e-9))
+    k1 = int(np.floor(n * np.log2(top / 50.0) + 1e-9))
     nodes = [round(50.0 * 2.0 ** (k / n), 4) for k in range(k0, k1 + 1)]
+    nb = SNR_BRIGHT_NODES_PER_OCTAVE
+    if hi > dense_hi:
+        kb = int(np.floor(nb * np.log2(hi / dense_hi) + 1e-9))
+        nodes += [round(dense_hi * 2.0 ** (k / nb), 4) for k in range(1, kb + 1)]
     # a node closer to ``lo`` than half a step would only duplicate it
     return (float(lo), *[x for x in nodes if x > lo * 2.0 ** (0.5 / n)])
 

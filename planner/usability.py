@@ -47,7 +47,9 @@ def quick_settings():
     from planner.simulation import SimulationSettings  # noqa: PLC0415
 
     # SNR from the detection limit, two nodes per octave (no interpolation from 5 sigma)
+    # to 640, then one per octave to 20,480 (the bright end still rises at large roll)
     snr = tuple(round(5.0 * 2.0 ** (k / 2.0), 3) for k in range(15))
+    snr += tuple(640.0 * 2.0**k for k in range(1, 6))
     return SimulationSettings(
         snr=snr,
         rho_deg=(-3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0),

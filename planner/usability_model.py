@@ -434,8 +434,8 @@ class UsabilityModel:
         Covered: a roll within the grid's roll range, a requirement within its
         requirement axis, an SNR at or below the detection limit (``P_use = 0``: criterion
         (i) cannot pass), from the lowest SNR node up, or above the top node (held at the
-        top node's value: ``P_use`` is non-decreasing in SNR, so this is a lower bound,
-        reached within a few per cent at the top of the default grid for |rho| <= 2 deg).
+        top node's value: ``P_use`` is non-decreasing in SNR, so this is a lower bound;
+        the planner counts and reports the passages there).
         Not covered: SNRs between the detection limit and a lowest node above it, which
         only interpolation could fill.
         """

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import typer
@@ -163,28 +164,30 @@ def weekly(
         if model is None:
             model = load_model_announced(inst, progress=p, **cover)
         task = p.add_task(f"crossings ({strat.name})", total=max(len(cat), 1))
-        result = availability.plan_weekly(
-            cat,
-            strat,
-            inst,
-            model,
-            rho_deg=rho,
-            requirement_arcmin=requirement_arcmin,
-            mission_days=mission_days,
-            start=start,
-            snr_min=snr_min,
-            galactic_spread=galactic_spread,
-            seed=seed,
-            progress=(p, task),
-        )
+        with warnings.catch_warnings():
+            # printed below as "warning:" lines
+            warnings.simplefilter("ignore", availability.ModelRangeWarning)
+            result = availability.plan_weekly(
+                cat,
+                strat,
+                inst,
+                model,
+                rho_deg=rho,
+                requirement_arcmin=requirement_arcmin,
+                mission_days=mission_days,
+                start=start,
+                snr_min=snr_min,
+                galactic_spread=galactic_spread,
+                seed=seed,
+                progress=(p, task),
+            )
         p.update(task, completed=max(len(cat), 1))
         paths = availability.write_weekly_outputs(result, out_dir, report=not no_report)
     s = result.summary
-    gap_warning = availability.beyond_gap_warning(result)
-    if gap_warning:
+    for text in availability.model_range_warnings(result):
         from planner.cli._common import err_console
 
-        err_console.print(f"[bold yellow]warning: {gap_warning}[/]", highlight=False)
+        err_console.print(f"[bold yellow]warning: {text}[/]", highlight=False)
     if json_out:
         print_json(s)
         return

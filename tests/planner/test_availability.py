@@ -296,13 +296,54 @@ def test_passages_wider_than_the_model_simulated_are_counted_and_warned(inst, qu
     assert st["n_passages_beyond_simulated_gap"] == 0 and av.beyond_gap_warning(nominal) is None
     widest = st["widest_simulated_gap_arcmin"]
     assert widest == pytest.approx(quick_model.widest_gap_ratio * quick_model.step_arcmin)
-    long = av.plan_weekly(cat, Ecliptic(ring_hours=6.0), inst, quick_model, rho_deg=0.0)
+    with pytest.warns(av.ModelRangeWarning, match="scan gap wider"):  # (Python too)
+        long = av.plan_weekly(cat, Ecliptic(ring_hours=6.0), inst, quick_model, rho_deg=0.0)
     x = long.crossings
     gap = x["step_arcmin"].to_numpy() * np.abs(np.cos(np.radians(x["phase_deg"].to_numpy())))
     n = int(np.count_nonzero(gap > widest * (1 + 1e-9)))
     assert n > 0.5 * len(x)  # most of them: the step is 6 x 2.46'
     assert long.provenance["settings"]["n_passages_beyond_simulated_gap"] == n
     assert f"{n:,} of {len(x):,} passages" in av.beyond_gap_warning(long)
+
+
+def test_passages_brighter_than_the_top_snr_are_counted_and_warned(inst, quick_model):
+    # above the model's top SNR node P_use is held at its value there (a lower bound):
+    # the plan counts those passages and says so, in Python as on the command line
+    import warnings
+
+    cat = _catalog(400, seed=9)
+    plain = av.plan_weekly(cat, "ecliptic", inst, quick_model, rho_deg=0.0)
+    x = plain.crossings
+    st = plain.provenance["settings"]
+    top = float(quick_model.snr[-1])
+    assert st["top_simulated_snr"] == top
+    assert st["n_passages_above_top_snr"] == int((x["snr"] > top).sum())
+    # a model whose top node is lower: the passages above it are counted
+    snr = x["snr"].to_numpy()
+    assert (snr > 160.0).sum() > 0
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        res = av.plan_weekly(cat, "ecliptic", inst, _CutTop(quick_model, 160.0), rho_deg=0.0)
+    n = int((snr > 160.0).sum())
+    assert res.provenance["settings"]["n_passages_above_top_snr"] == n
+    text = av.above_top_snr_warning(res)
+    assert f"{n:,} of {len(x):,} passages are brighter" in text and "(160)" in text
+    assert [str(w.message) for w in seen if w.category is av.ModelRangeWarning] == [text]
+    assert av.above_top_snr_warning(plain) is None or st["n_passages_above_top_snr"] > 0
+
+
+class _CutTop:
+    """A usability model that reports a lower top SNR node (the P_use it gives is the
+    wrapped model's: only the range check is under test)."""
+
+    def __init__(self, model, top):
+        self._m, self.snr = model, np.asarray(model.snr)[np.asarray(model.snr) <= top]
+
+    def __getattr__(self, name):
+        return getattr(self._m, name)
+
+    def __call__(self, *a, **k):
+        return self._m(*a, **k)
 
 
 def test_real_usability_model_end_to_end(inst, quick_model):

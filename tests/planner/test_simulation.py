@@ -66,11 +66,13 @@ def test_bad_settings_name_the_parameter(kw, name):
 
 def test_defaults_follow_issue_3():
     s = SimulationSettings()
-    # the SNR axis runs from the detection limit to 400, geometric, through the reported
-    # values
+    # the SNR axis runs from the detection limit, geometric, through the reported values:
+    # ten nodes per octave to 400, then three to 25,600 (the bright end)
     snr = np.asarray(s.snr)
-    assert snr[0] == s.detect_sigma == 5.0 and snr[-1] == 400.0
-    np.testing.assert_allclose(np.diff(np.log2(snr[1:])), 0.1, atol=1e-3)
+    assert snr[0] == s.detect_sigma == 5.0 and snr[-1] == 25600.0
+    dense = snr[1 : int(np.flatnonzero(snr == 400.0)[0]) + 1]
+    np.testing.assert_allclose(np.diff(np.log2(dense)), 0.1, atol=1e-3)
+    np.testing.assert_allclose(np.diff(np.log2(snr[snr >= 400.0])), 1 / 3, atol=1e-3)
     assert set(s.report_snr) <= set(s.snr) and s.report_snr == (50.0, 100.0, 200.0, 400.0)
     assert s.rho_deg[0] == -4.0 and s.rho_deg[-1] == 4.0 and len(s.rho_deg) == 17
     assert s.phase_deg[0] == 1.0 and s.phase_deg[-1] == 89.0 and len(s.phase_deg) == 45
@@ -400,6 +402,35 @@ def test_default_snr_grid_resolves_the_faint_end(inst):
     faint = res.snr < 50
     assert faint.sum() >= 20 and avg[faint, 1].max() > 0.5  # rho 0: usable below SNR 50
     assert avg[0].max() == 0.0  # at the detection limit nothing passes
+
+
+def test_default_snr_grid_resolves_the_bright_end(inst):
+    """Above SNR 400 the default grid has three nodes per octave up to 25,600: P_use still
+    rises there at large roll (|rho| >= 3 deg), and interpolating it linearly in log SNR
+    between the nodes is within 0.015 of a simulation at the midpoints (reduced run).
+    One node per octave would not be (0.026 on the same run)."""
+    from planner.simulation import SNR_DENSE_TOP, SNR_TOP
+
+    g = np.asarray(SimulationSettings().snr)
+    nodes = g[g >= SNR_DENSE_TOP]
+    assert nodes[0] == SNR_DENSE_TOP == 400.0 and nodes[-1] == SNR_TOP == 25600.0
+    assert np.allclose(np.diff(np.log2(nodes)), 1.0 / 3.0)
+    mids = np.sqrt(nodes[1:] * nodes[:-1])
+    st = SimulationSettings(
+        snr=tuple(np.sort(np.concatenate([nodes, mids]))),
+        rho_deg=(-4.0, -3.0, 3.0, 4.0),
+        phase_bin_deg=6.0,
+        n_positions=8,
+        realisations=16,
+        gap_ext_ratios=(),
+    )
+    res = run_simulation(inst, st)
+    q = int(np.argmin(np.abs(res.requirement_axis_arcmin - 4.4)))
+    avg = np.einsum("sfr,f->sr", res.p_use[..., q], res.phase_weight)
+    at_nodes, at_mids = avg[0::2], avg[1::2]
+    assert np.abs(0.5 * (at_nodes[1:] + at_nodes[:-1]) - at_mids).max() < 0.015
+    # the reason for the nodes: at rho = -4 deg P_use is far from its SNR-400 value
+    assert at_nodes[-1, 0] - at_nodes[0, 0] > 0.5
 
 
 def test_headline_reports_the_report_snrs_only(inst):
