@@ -185,11 +185,43 @@ def as_frame(table, name: str = "catalog") -> pd.DataFrame:
         meta = {str(k): v for k, v in dict(getattr(table, "meta", {}) or {}).items()}
         df = table.to_pandas()
         df.attrs.update(meta)
+        for k, v in _pointcal_marks(meta).items():
+            df.attrs.setdefault(k, v)
         return df
     raise InputError(
         f"{name}: got {type(table).__name__}; expected a pandas DataFrame or an astropy Table "
         "(or a file path where one is accepted)"
     )
+
+
+def _pointcal_marks(meta: dict) -> dict:
+    """``sky`` and ``provenance`` from what pointcal's own files carry in the meta of an
+    astropy Table read from them (FITS keywords ``SKY``, ``SYNTHETIC``, ``PROVJSON``; the
+    VOTable description), so that a synthetic catalogue read with ``Table.read`` is still
+    labelled synthetic."""
+    import json  # noqa: PLC0415
+
+    up = {k.upper(): v for k, v in meta.items()}
+    out: dict = {}
+    try:
+        prov = json.loads(up["PROVJSON"]) if "PROVJSON" in up else None
+    except (TypeError, ValueError):
+        prov = None
+    if isinstance(prov, dict):
+        out["provenance"] = prov
+    sky = str(up.get("SKY", "")).strip().lower()
+    described = str(up.get("DESCRIPTION", ""))
+    if sky not in ("synthetic", "iras", "local"):
+        sky = ""
+        if str(up.get("SYNTHETIC", "")).strip().lower() == "true" or (
+            described.startswith("pointcal") and "SYNTHETIC SKY" in described
+        ):
+            sky = "synthetic"
+        elif isinstance(prov, dict) and prov.get("sky"):
+            sky = str(prov["sky"])
+    if sky:
+        out["sky"] = sky
+    return out
 
 
 _MISSING_TEXT = ("", "nan", "null", "none", "--", "<na>")

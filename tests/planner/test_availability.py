@@ -467,3 +467,27 @@ def test_crossings_and_sweeps_take_names(inst, tmp_path):
                           requirement_list=[4.4], out_dir=tmp_path / "s",
                           scheduler="synchronous", mission_days=30.0)  # fmt: skip
     assert len(res.table) == 1 and res.table["strategy"].iloc[0] == "ecliptic"
+
+
+@pytest.mark.parametrize("fmt", ["fits", "vot"])
+def test_a_synthetic_catalogue_read_with_table_read_stays_synthetic(
+    inst, quick_model, tmp_path, fmt
+):
+    # the label rides in the file's own marks (FITS keywords, the VOTable description):
+    # an astropy Table read from the file, passed to plan_weekly, keeps it
+    import warnings
+
+    from astropy.table import Table
+
+    from catalog.export import write_catalog
+
+    paths = write_catalog(
+        _catalog(200, seed=4), tmp_path / "cat", provenance={"sky": "synthetic"}, formats=(fmt,)
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (astropy's unit notes on reading)
+        table = Table.read(paths[fmt])
+    res = av.plan_weekly(table, "ecliptic", inst, quick_model, mission_days=14.0)
+    assert res.summary["sky"] == "synthetic" and "SYNTHETIC SKY" in res.provenance["label"]
+    out = av.write_weekly_outputs(res, tmp_path / "plan")
+    assert "SYNTHETIC SKY" in out["report"].read_text()
