@@ -211,6 +211,18 @@ class Instrument:
         if dupes:
             raise InputError(f"{where}: duplicate detector name(s) {', '.join(dupes)}")
         pairs = _parse_pairs(data["pairs"], names, where)
+        for a, b in pairs:
+            dv_ab = dets[b].v_arcmin - dets[a].v_arcmin
+            if dv_ab < 0:
+                # the roll is read from the separation's angle (gamma = atan2(du, dv)); a
+                # pair written the other way round has gamma near 180 deg, and the roll
+                # estimate lands on the other branch (~180 deg off: P_use = 0 everywhere)
+                raise InputError(
+                    f"{where}: field 'pairs': pair [{names[a]!r}, {names[b]!r}] runs the "
+                    f"other way (dv = v_b - v_a = {dv_ab:.4g} arcmin); expected each pair "
+                    f"with its second detector at larger v (dv > 0): write it as "
+                    f"[{names[b]!r}, {names[a]!r}]"
+                )
         du = np.mean([dets[b].u_arcmin - dets[a].u_arcmin for a, b in pairs])
         dv = np.mean([dets[b].v_arcmin - dets[a].v_arcmin for a, b in pairs])
         if math.hypot(du, dv) < 1.0:

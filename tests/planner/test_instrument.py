@@ -321,3 +321,21 @@ def test_cli_runner_registered():
 
     res = CliRunner().invoke(app, ["instrument", "--help"])
     assert res.exit_code == 0 and "show" in res.output and "list" in res.output
+
+
+def test_a_pair_written_the_other_way_round_is_refused_with_the_fix(tmp_path):
+    # [later, earlier] put the separation's angle near 180 deg: every roll estimate came
+    # out ~180 deg off and the model's P_use was 0 everywhere, without a word
+    import re
+
+    from planner.instrument import _PRESET_DIR
+
+    text = (_PRESET_DIR / "planck-hfi-857.toml").read_text()
+    m = re.search(r'pairs\s*=\s*\[\s*\[\s*"([^"]+)"\s*,\s*"([^"]+)"\s*\]', text)
+    a, b = m.group(1), m.group(2)
+    swapped = text[: m.start(1)] + b + text[m.end(1) : m.start(2)] + a + text[m.end(2) :]
+    path = tmp_path / "reversed.toml"
+    path.write_text(swapped)
+    with pytest.raises(InputError, match=rf"pair \['{b}', '{a}'\] runs the other way") as e:
+        Instrument.load(path)
+    assert f"write it as ['{a}', '{b}']" in str(e.value) and str(path) in str(e.value)
