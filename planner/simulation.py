@@ -271,10 +271,31 @@ class SimulationResult:
         }
 
     def p_use_percent(self, requirement_arcmin: float | None = None) -> np.ndarray:
-        """Phase-averaged (area-weighted) percent usable AND within the requirement, [snr, rho]."""
+        """Phase-averaged percent usable AND within the requirement, [snr, rho].
+
+        Weighted as :meth:`area_percent` (so it never exceeds the area available), and
+        interpolated linearly on the requirement axis.
+
+        Raises
+        ------
+        InputError
+            A requirement outside the requirement axis.
+        """
         q = self.settings.requirement_arcmin if requirement_arcmin is None else requirement_arcmin
-        qi = int(np.argmin(np.abs(self.requirement_axis_arcmin - q)))
-        return 100.0 * np.einsum("sfr,f->sr", self.p_use[..., qi], self.phase_weight)
+        ax = np.asarray(self.requirement_axis_arcmin, float)
+        q = float(q)
+        if not ax[0] - 1e-9 <= q <= ax[-1] + 1e-9:
+            raise InputError(
+                f"requirement_arcmin: {q:g}' is outside the simulated requirement axis "
+                f"({ax[0]:g} to {ax[-1]:g}'); expected a requirement within it"
+            )
+        i = int(np.clip(np.searchsorted(ax, q) - 1, 0, max(ax.size - 2, 0)))
+        if ax.size == 1:
+            p = self.p_use[..., 0]
+        else:
+            t = float(np.clip((q - ax[i]) / (ax[i + 1] - ax[i]), 0.0, 1.0))
+            p = (1.0 - t) * self.p_use[..., i] + t * self.p_use[..., i + 1]
+        return 100.0 * np.einsum("sfr,f->sr", p, self.area_weights())
 
     def summary(self, levels=(50.0, 90.0)) -> dict[str, Any]:
         """Headline numbers for comparing criteria / searches / decisions (docs).

@@ -277,28 +277,31 @@ def write_plots(result: SimulationResult, out_dir, prefix: str = "sim_") -> dict
     fig.suptitle(tag, fontsize=8)
     save(fig, "cross_scan_error")
 
-    ns = rep.size
-    fig, axs = plt.subplots(
-        1, ns, figsize=(3.2 * ns + 1, 3.8), squeeze=False, sharey=True, layout="constrained"
-    )
-    sep = result.separations * result.step_arcmin
-    for c, i in enumerate(rep):
-        a = axs[0, c]
-        cs = a.contourf(
-            result.phase_deg,
-            sep,
-            100 * result.separation_area_frac[i, j0].T,
-            levels=[0, 10, 25, 50, 75, 90, 99, 100.001],
-            cmap="viridis",
+    # a contour map needs two separations and two phase bins (--max-repointings 1, or
+    # one 90 deg phase bin, has a line of cells: separation.csv holds them)
+    if result.separations.size >= 2 and result.phase_deg.size >= 2:
+        ns = rep.size
+        fig, axs = plt.subplots(
+            1, ns, figsize=(3.2 * ns + 1, 3.8), squeeze=False, sharey=True, layout="constrained"
         )
-        a.set(
-            xlabel="phase (deg)",
-            xticks=[0, 30, 60, 90],
-            title=f"SNR {result.snr[i]:g}, rho {result.rho_deg[j0]:g}",
-        )
-        if c == 0:  # (the first panel: the y axis is shared)
-            a.set_ylabel("spin-axis separation (arcmin)")
-    fig.colorbar(cs, ax=axs[0, -1], label="usable (%)")
-    fig.suptitle(f"centred pair of each separation; {tag}", fontsize=8)
-    save(fig, "contour")
+        sep = result.separations * result.step_arcmin
+        for c, i in enumerate(rep):
+            a = axs[0, c]
+            cs = a.contourf(
+                result.phase_deg,
+                sep,
+                100 * result.separation_area_frac[i, j0].T,
+                levels=[0, 10, 25, 50, 75, 90, 99, 100.001],
+                cmap="viridis",
+            )
+            a.set(
+                xlabel="phase (deg)",
+                xticks=[0, 30, 60, 90],
+                title=f"SNR {result.snr[i]:g}, rho {result.rho_deg[j0]:g}",
+            )
+            if c == 0:  # (the first panel: the y axis is shared)
+                a.set_ylabel("spin-axis separation (arcmin)")
+        fig.colorbar(cs, ax=axs[0, -1], label="usable (%)")
+        fig.suptitle(f"centred pair of each separation; {tag}", fontsize=8)
+        save(fig, "contour")
     return paths

@@ -268,6 +268,17 @@ class SimulationSettings:
             raise InputError(
                 f"requirement_arcmin: expected a number > 0, got {self.requirement_arcmin}"
             )
+        axis = np.asarray(self.requirement_axis_arcmin, float)
+        if axis.size and np.all(np.isfinite(axis)):
+            lo, hi = float(axis.min()), float(axis.max())
+            if not lo - 1e-9 <= self.requirement_arcmin <= hi + 1e-9:
+                # the model's default requirement must be one it tabulates, or every plan
+                # with the default would be refused after the simulation
+                raise InputError(
+                    f"requirement_arcmin: {self.requirement_arcmin:g}' is outside the "
+                    f"requirement axis P_use is tabulated on ({lo:g} to {hi:g}'); expected a "
+                    "requirement within it (or widen requirement_axis_arcmin)"
+                )
         if self.step_arcmin is not None and not (
             np.isfinite(self.step_arcmin) and self.step_arcmin > 0
         ):

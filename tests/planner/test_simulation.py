@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -485,3 +486,34 @@ def test_contour_map_labels_its_separation_axis(inst, tmp_path, monkeypatch):
     paths = write_plots(res, tmp_path)
     contour = figs[list(paths).index("contour")]
     assert contour.axes[0].get_ylabel() == "spin-axis separation (arcmin)"
+
+
+def test_a_default_requirement_off_the_requirement_axis_is_refused():
+    # the model would tabulate P_use on 0.1-15' and refuse its own default when planning
+    for q in (0.01, 20.0):
+        with pytest.raises(InputError, match=r"requirement_arcmin: .* outside the requirement"):
+            small(requirement_arcmin=q)
+
+
+def test_p_use_percent_interpolates_and_never_exceeds_the_area(inst):
+    res = run_simulation(inst, small(criterion="paper", gap_ext_ratios=()))
+    # "usable AND within the requirement" is a part of "usable", weighted alike
+    assert np.all(res.p_use_percent() <= res.area_percent() + 1e-9)
+    ax = res.requirement_axis_arcmin
+    lo, hi = res.p_use_percent(float(ax[30])), res.p_use_percent(float(ax[31]))
+    mid = res.p_use_percent(0.5 * (float(ax[30]) + float(ax[31])))
+    np.testing.assert_allclose(mid, 0.5 * (lo + hi), rtol=1e-12, atol=1e-12)
+    with pytest.raises(InputError, match="outside the simulated requirement axis"):
+        res.p_use_percent(100.0)
+
+
+def test_one_repointing_simulates_and_writes_its_outputs(inst, tmp_path):
+    # (the contour map needs two separations: it is left out, its data is in the CSV)
+    res = run_simulation(inst, small(max_repointings=1, snr=(400.0,), rho_deg=(0.0,)))
+    from planner.simulation import write_outputs
+    from planner.usability import UsabilityModel
+
+    paths = write_outputs(res, UsabilityModel.from_result(res), tmp_path / "sim")
+    names = {Path(p).name for p in paths.values()}
+    assert "usability.npz" in names and "separation.csv" in names
+    assert "sim_contour.png" not in names and "sim_area_vs_rho.png" in names
