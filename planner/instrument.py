@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from catalog.errors import InputError
+from catalog.quantities import value_in
 
 ARCMIN = math.pi / (180.0 * 60.0)
 #: FWHM / sigma of a Gaussian beam.
@@ -293,7 +294,8 @@ class Instrument:
         Parameters
         ----------
         rho_rad : float or array_like, shape (...)
-            Roll angle(s) of the focal plane about the FRP (radians).
+            Roll angle(s) of the focal plane about the FRP (radians, or an astropy
+            Quantity of any angle unit).
 
         Returns
         -------
@@ -305,12 +307,15 @@ class Instrument:
         >>> inst.cross_scan_rad(np.zeros(3)).shape
         (3, 4)
         """
-        rho = np.asarray(rho_rad, dtype=float)[..., None]
+        rho = np.asarray(value_in(rho_rad, "rad", "rho_rad"), dtype=float)[..., None]
         return self.u_rad * np.cos(rho) - self.v_rad * np.sin(rho)
 
     def in_scan_rad(self, rho_rad) -> np.ndarray:
-        """Detector in-scan positions ``u_j sin(rho) + v_j cos(rho)`` (radians), (..., N)."""
-        rho = np.asarray(rho_rad, dtype=float)[..., None]
+        """Detector in-scan positions ``u_j sin(rho) + v_j cos(rho)`` (radians), (..., N).
+
+        ``rho_rad`` as in :meth:`cross_scan_rad` (radians, or a Quantity of any angle unit).
+        """
+        rho = np.asarray(value_in(rho_rad, "rad", "rho_rad"), dtype=float)[..., None]
         return self.u_rad * np.sin(rho) + self.v_rad * np.cos(rho)
 
     def row_extent_arcmin(self, rho_deg) -> np.ndarray:
@@ -318,12 +323,18 @@ class Instrument:
 
         The beams' widths are not added: this is the spread of the detector centres.
 
+        Parameters
+        ----------
+        rho_deg : float or array_like
+            Roll angle(s) (degrees, or an astropy Quantity of any angle unit).
+
         Examples
         --------
         >>> inst = Instrument.load("planck-hfi-857")
         >>> float(inst.row_extent_arcmin(-1.0)) > float(inst.row_extent_arcmin(1.0))
         True
         """
+        rho_deg = value_in(rho_deg, "deg", "rho_deg")
         y = self.cross_scan_rad(np.radians(np.asarray(rho_deg, dtype=float)))
         return (y.max(axis=-1) - y.min(axis=-1)) / ARCMIN
 
