@@ -1,7 +1,9 @@
 """Ring geometry on the sphere (docs/science.md §2.3): cross-scan positions, phases and ``S12``.
 
 All functions take unit vectors with the xyz axis LAST (shape ``(..., 3)``) or angles in
-radians, and broadcast over leading axes.
+the unit their parameter's name gives (``_rad``: radians, ``_deg``: degrees), and broadcast
+over leading axes. An angle may also be an astropy Quantity of any angle unit (converted);
+a Quantity of another kind raises :class:`~catalog.errors.InputError` naming the parameter.
 
 Conventions (binding):
 
@@ -19,6 +21,8 @@ Conventions (binding):
 from __future__ import annotations
 
 import numpy as np
+
+from catalog.quantities import value_in
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -38,8 +42,8 @@ def radec_to_vec(ra_deg, dec_deg) -> np.ndarray:
     >>> radec_to_vec(90.0, 0.0).round(12)
     array([0., 1., 0.])
     """
-    ra = np.radians(np.asarray(ra_deg, dtype=float))
-    dec = np.radians(np.asarray(dec_deg, dtype=float))
+    ra = np.radians(np.asarray(value_in(ra_deg, "deg", "ra_deg"), dtype=float))
+    dec = np.radians(np.asarray(value_in(dec_deg, "deg", "dec_deg"), dtype=float))
     ra, dec = np.broadcast_arrays(ra, dec)
     return np.stack([np.cos(dec) * np.cos(ra), np.cos(dec) * np.sin(ra), np.sin(dec)], axis=-1)
 
@@ -87,7 +91,7 @@ def cross_scan_rad(p, z, alpha_rad) -> np.ndarray:
     >>> float(np.degrees(cross_scan_rad(p, [0, 0, 1], np.radians(80.0)))).__round__(9)
     5.0
     """
-    return omega_rad(p, z) - np.asarray(alpha_rad, dtype=float)
+    return omega_rad(p, z) - np.asarray(value_in(alpha_rad, "rad", "alpha_rad"), dtype=float)
 
 
 def s12_exact_rad(p, z1, z2) -> np.ndarray:
@@ -137,12 +141,13 @@ def fold_phase_rad(psi_rad) -> np.ndarray:
     >>> np.degrees(fold_phase_rad(np.radians([-30.0, 120.0, 200.0, 300.0]))).round(9)
     array([30., 60., 20., 60.])
     """
-    a = np.mod(np.abs(np.asarray(psi_rad, dtype=float)), np.pi)
+    a = np.mod(np.abs(np.asarray(value_in(psi_rad, "rad", "psi_rad"), dtype=float)), np.pi)
     return np.minimum(a, np.pi - a)
 
 
 def fold_phase_deg(psi_deg) -> np.ndarray:
     """:func:`fold_phase_rad` in degrees."""
+    psi_deg = value_in(psi_deg, "deg", "psi_deg")
     return np.degrees(fold_phase_rad(np.radians(psi_deg)))
 
 
@@ -159,8 +164,8 @@ def point_on_ring(z1, z2, omega_rad_, psi_rad) -> np.ndarray:
     """
     n, e1 = ring_frame(z1, z2)
     z1 = np.asarray(z1, dtype=float)
-    om = np.asarray(omega_rad_, dtype=float)[..., None]
-    ps = np.asarray(psi_rad, dtype=float)[..., None]
+    om = np.asarray(value_in(omega_rad_, "rad", "omega_rad_"), dtype=float)[..., None]
+    ps = np.asarray(value_in(psi_rad, "rad", "psi_rad"), dtype=float)[..., None]
     return np.cos(om) * z1 + np.sin(om) * (np.cos(ps) * e1 + np.sin(ps) * n)
 
 
@@ -169,7 +174,7 @@ def spin_axes_pair(phi_rad) -> tuple[np.ndarray, np.ndarray]:
 
     ``z1`` is tilted towards -x, ``z2`` towards +x; their plane is y = 0.
     """
-    h = 0.5 * np.asarray(phi_rad, dtype=float)
+    h = 0.5 * np.asarray(value_in(phi_rad, "rad", "phi_rad"), dtype=float)
     zero = np.zeros_like(h)
     z1 = np.stack([-np.sin(h), zero, np.cos(h)], axis=-1)
     z2 = np.stack([np.sin(h), zero, np.cos(h)], axis=-1)
@@ -190,6 +195,8 @@ def s12_at_phase_rad(phi_rad, alpha_rad, psi_rad, c1_rad=0.0) -> np.ndarray:
     2.5
     """
     z1, z2 = spin_axes_pair(phi_rad)
+    alpha_rad = value_in(alpha_rad, "rad", "alpha_rad")
+    c1_rad = value_in(c1_rad, "rad", "c1_rad")
     om1 = np.asarray(alpha_rad, dtype=float) + np.asarray(c1_rad, dtype=float)
     p = point_on_ring(z1, z2, om1, psi_rad)
     return omega_rad(p, z2) - om1
@@ -209,9 +216,9 @@ def s12_paper_rad(phi_rad, alpha_rad, psi_rad) -> np.ndarray:
     >>> float(s12_paper_rad(0.01, 0.3, 0.0)).__round__(12)
     0.01
     """
-    phi = np.asarray(phi_rad, dtype=float)
-    a = np.asarray(alpha_rad, dtype=float)
-    ps = np.asarray(psi_rad, dtype=float)
+    phi = np.asarray(value_in(phi_rad, "rad", "phi_rad"), dtype=float)
+    a = np.asarray(value_in(alpha_rad, "rad", "alpha_rad"), dtype=float)
+    ps = np.asarray(value_in(psi_rad, "rad", "psi_rad"), dtype=float)
     k = np.sqrt(np.cos(a) ** 2 + np.sin(a) ** 2 * np.cos(ps) ** 2)
     return 2.0 * np.arcsin(np.clip(np.sin(0.5 * np.abs(phi)) * k, -1.0, 1.0))
 
@@ -224,7 +231,8 @@ def s12_first_order_rad(phi_rad, psi_rad) -> np.ndarray:
     >>> float(s12_first_order_rad(0.01, np.pi / 3)).__round__(12)
     0.005
     """
-    return np.asarray(phi_rad, dtype=float) * np.abs(np.cos(np.asarray(psi_rad, dtype=float)))
+    phi = np.asarray(value_in(phi_rad, "rad", "phi_rad"), dtype=float)
+    return phi * np.abs(np.cos(np.asarray(value_in(psi_rad, "rad", "psi_rad"), dtype=float)))
 
 
 def beta_delta_rad(phi_rad, alpha_rad, psi_rad) -> tuple[np.ndarray, np.ndarray]:
@@ -238,9 +246,9 @@ def beta_delta_rad(phi_rad, alpha_rad, psi_rad) -> tuple[np.ndarray, np.ndarray]
     -------
     beta, delta : ndarray (radians)
     """
-    phi = np.asarray(phi_rad, dtype=float)
-    a = np.asarray(alpha_rad, dtype=float)
-    ps = np.asarray(psi_rad, dtype=float)
+    phi = np.asarray(value_in(phi_rad, "rad", "phi_rad"), dtype=float)
+    a = np.asarray(value_in(alpha_rad, "rad", "alpha_rad"), dtype=float)
+    ps = np.asarray(value_in(psi_rad, "rad", "psi_rad"), dtype=float)
     cb = (
         np.cos(np.pi - phi) * (np.cos(ps) ** 2 * np.cos(a) ** 2 + np.sin(a) ** 2)
         - np.cos(a) ** 2 * np.sin(ps) ** 2
