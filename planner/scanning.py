@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from catalog.errors import InputError
+from catalog.quantities import value_in
 
 #: Mean rate of the anti-Sun direction along the ecliptic (deg/day).
 ANTI_SUN_RATE_DEG_PER_DAY = 360.0 / 365.25
@@ -57,14 +58,21 @@ def ring_times_days(mission_days: float = MISSION_DAYS, ring_hours: float = RING
     ``floor(mission_days * 24 / ring_hours)`` complete rings (8766 for a 365.25-day year of
     hourly rings).
 
+    Parameters
+    ----------
+    mission_days : float
+        Mission length (days, or an astropy Quantity of any time unit).
+    ring_hours : float
+        Hours per ring (or a Quantity of any time unit).
+
     Examples
     --------
     >>> t = ring_times_days(1.0)
     >>> len(t), float(t[1])
     (24, 0.041666666666666664)
     """
-    mission_days = float(mission_days)
-    ring_hours = float(ring_hours)
+    mission_days = float(value_in(mission_days, "day", "mission_days"))
+    ring_hours = float(value_in(ring_hours, "hour", "ring_hours"))
     if not np.isfinite(mission_days) or mission_days <= 0:
         raise InputError(f"mission_days: got {mission_days}; expected a positive number of days")
     if not np.isfinite(ring_hours) or ring_hours <= 0:
@@ -79,9 +87,9 @@ def ring_times_days(mission_days: float = MISSION_DAYS, ring_hours: float = RING
 
 
 def lonlat_to_vec(lon_rad, lat_rad):
-    """Unit vectors (..., 3) from longitude and latitude in radians."""
-    lon_rad = np.asarray(lon_rad, dtype=np.float64)
-    lat_rad = np.asarray(lat_rad, dtype=np.float64)
+    """Unit vectors (..., 3) from longitude and latitude in radians (or angle Quantities)."""
+    lon_rad = np.asarray(value_in(lon_rad, "rad", "lon_rad"), dtype=np.float64)
+    lat_rad = np.asarray(value_in(lat_rad, "rad", "lat_rad"), dtype=np.float64)
     cl = np.cos(lat_rad)
     return np.stack([cl * np.cos(lon_rad), cl * np.sin(lon_rad), np.sin(lat_rad)], axis=-1)
 
@@ -139,7 +147,11 @@ class ScanningStrategy:
         self.params = {**self.PARAMS, **params}
 
     def spin_axis(self, t_days) -> np.ndarray:  # pragma: no cover - abstract
-        """Spin-axis unit vectors ``(N, 3)``, ecliptic cartesian, at times ``t_days``."""
+        """Spin-axis unit vectors ``(N, 3)``, ecliptic cartesian, at times ``t_days``.
+
+        ``t_days`` is in days since mission start, or an astropy Quantity of any time unit
+        (the built-in strategies convert it).
+        """
         raise NotImplementedError
 
     # -- helpers shared by all strategies -------------------------------------------------
@@ -239,7 +251,10 @@ MIN_RING_HOURS = 1.0 / 60.0
 TOML_KEYS = ("name", "class", "python", "description", "params")
 
 
-def _number(name: str, value, strategy: str) -> float:
+def _number(name: str, value, strategy: str, unit: str | None = None) -> float:
+    if unit is not None:
+        # a Quantity of a compatible unit is converted to the unit of the parameter's name
+        value = value_in(value, unit, f"strategy {strategy!r}: parameter {name}")
     if isinstance(value, bool | np.bool_):
         raise InputError(
             f"strategy {strategy!r}: parameter {name}={str(value).lower()} is a boolean; "
@@ -276,6 +291,9 @@ class Ecliptic(ScanningStrategy):
     ring_hours : float
         Hours per ring (spin-axis repointing period).
 
+    Each may also be an astropy Quantity of a compatible unit (converted to the unit of its
+    name; ``rate_deg_per_day`` to deg/day).
+
     Examples
     --------
     >>> z = Ecliptic().spin_axis([0.0, 365.25 / 4])
@@ -297,9 +315,9 @@ class Ecliptic(ScanningStrategy):
         rate_deg_per_day: float = ANTI_SUN_RATE_DEG_PER_DAY,
         ring_hours: float = RING_HOURS,
     ):
-        start_lon_deg = _number("start_lon_deg", start_lon_deg, self.name)
-        rate_deg_per_day = _number("rate_deg_per_day", rate_deg_per_day, self.name)
-        ring_hours = _number("ring_hours", ring_hours, self.name)
+        start_lon_deg = _number("start_lon_deg", start_lon_deg, self.name, "deg")
+        rate_deg_per_day = _number("rate_deg_per_day", rate_deg_per_day, self.name, "deg/day")
+        ring_hours = _number("ring_hours", ring_hours, self.name, "hour")
         if ring_hours < MIN_RING_HOURS:
             raise InputError(
                 f"strategy {self.name!r}: ring_hours={ring_hours:g}; expected >= "
@@ -332,8 +350,14 @@ class Ecliptic(ScanningStrategy):
         return np.zeros_like(lon_rad)
 
     def spin_axis(self, t_days) -> np.ndarray:
-        """Spin-axis unit vectors ``(N, 3)`` (ecliptic cartesian) at ``t_days``."""
-        lon = self._lon_rad(t_days)
+        """Spin-axis unit vectors ``(N, 3)`` (ecliptic cartesian) at ``t_days``.
+
+        Parameters
+        ----------
+        t_days : float or array_like
+            Times since mission start (days, or an astropy Quantity of any time unit).
+        """
+        lon = self._lon_rad(value_in(t_days, "day", "t_days"))
         return lonlat_to_vec(lon, self._lat_rad(lon))
 
     def ring_axes(self, mission_days: float = MISSION_DAYS) -> np.ndarray:
@@ -351,7 +375,7 @@ class Ecliptic(ScanningStrategy):
             float(p["start_lon_deg"]),
             float(p["rate_deg_per_day"]),
             self.ring_hours,
-            float(mission_days),
+            float(value_in(mission_days, "day", "mission_days")),
         )
         lat = self._lat_rad(lon)
         cl = np.cos(lat)
@@ -384,7 +408,8 @@ class Sinusoidal(Ecliptic):
     force : bool
         Allow ``A > 10 deg`` for studies.
     start_lon_deg, rate_deg_per_day, ring_hours
-        As :class:`Ecliptic`.
+        As :class:`Ecliptic`. ``amplitude_deg`` and ``phase_deg`` may also be angle
+        Quantities.
 
     Examples
     --------
@@ -414,9 +439,9 @@ class Sinusoidal(Ecliptic):
         ring_hours: float = RING_HOURS,
     ):
         super().__init__(start_lon_deg, rate_deg_per_day, ring_hours)
-        a = _number("amplitude_deg", amplitude_deg, self.name)
+        a = _number("amplitude_deg", amplitude_deg, self.name, "deg")
         n = _number("periods", periods, self.name)
-        phi = _number("phase_deg", phase_deg, self.name)
+        phi = _number("phase_deg", phase_deg, self.name, "deg")
         if not isinstance(force, bool | np.bool_):
             raise InputError(
                 f"strategy {self.name!r}: force={force!r}; expected true or false (a boolean; "
@@ -506,7 +531,7 @@ class PythonStrategy(ScanningStrategy):
         cls = type(obj)
         self.source = dict(source) if source else {"class": f"{cls.__module__}.{cls.__qualname__}"}
         rh = getattr(obj, "ring_hours", RING_HOURS)
-        self.ring_hours = _number("ring_hours", rh, self.name)
+        self.ring_hours = _number("ring_hours", rh, self.name, "hour")
         if self.ring_hours < MIN_RING_HOURS:
             raise InputError(
                 f"strategy {self.name!r}: ring_hours={self.ring_hours:g}; expected >= "
@@ -514,8 +539,8 @@ class PythonStrategy(ScanningStrategy):
             )
 
     def spin_axis(self, t_days) -> np.ndarray:
-        """Delegate to the wrapped object's ``spin_axis``."""
-        t = np.atleast_1d(np.asarray(t_days, float))
+        """Delegate to the wrapped object's ``spin_axis`` (``t_days`` converted to days)."""
+        t = np.atleast_1d(np.asarray(value_in(t_days, "day", "t_days"), float))
         try:
             z = self._obj.spin_axis(t)
             return np.asarray(z, float)
