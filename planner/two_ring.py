@@ -20,7 +20,9 @@ Averaging the first relation over the N detectors::
 
 Every function broadcasts: amplitudes are ``(..., N)``, per-ring scalars (``s12_rad``) are
 ``(...)``; per-detector constants (``sigma_rad``) are ``(N,)`` or ``(..., N)``. Amplitudes
-<= 0 (noise) give NaN results, without warnings.
+<= 0 (noise) give NaN results, without warnings. An angle (a ``_rad`` or ``_deg``
+parameter) may also be an astropy Quantity of any angle unit, converted to the unit of its
+name; a Quantity of another kind raises :class:`~catalog.errors.InputError` naming it.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from catalog.errors import InputError
+from catalog.quantities import value_in
 
 DEFAULT_PAIRS = ((0, 2), (1, 3))
 ROLL_METHODS = ("aligned", "naive")
@@ -38,17 +41,24 @@ ROLL_METHODS = ("aligned", "naive")
 def check_rho_deg(rho_deg, name: str = "rho_deg") -> np.ndarray:
     """Validate roll angles (degrees) for user input: finite and ``|rho| < 90 deg``.
 
+    Parameters
+    ----------
+    rho_deg : float or array_like
+        Roll angle(s) (degrees, or an astropy Quantity of any angle unit).
+    name : str
+        The parameter's name in error messages.
+
     Raises
     ------
     InputError
-        Naming ``name`` and the offending value.
+        Naming ``name`` and the offending value (or a Quantity that is not an angle).
 
     Examples
     --------
     >>> check_rho_deg([-4, 0, 2.5]).tolist()
     [-4.0, 0.0, 2.5]
     """
-    r = np.atleast_1d(np.asarray(rho_deg, dtype=float))
+    r = np.atleast_1d(np.asarray(value_in(rho_deg, "deg", name), dtype=float))
     bad = ~np.isfinite(r) | (np.abs(r) >= 90.0)
     if bad.any():
         raise InputError(
@@ -57,9 +67,16 @@ def check_rho_deg(rho_deg, name: str = "rho_deg") -> np.ndarray:
     return r
 
 
-def _trail(x) -> np.ndarray:
-    # A per-ring quantity (...) broadcast against per-detector arrays (..., N).
+def _trail(x, name: str | None = None) -> np.ndarray:
+    # A per-ring quantity (...) broadcast against per-detector arrays (..., N); an angle
+    # (``name`` given) may be a Quantity, converted to radians.
+    if name is not None:
+        x = value_in(x, "rad", name)
     return np.asarray(x, dtype=float)[..., None]
+
+
+def _rad(x, name: str) -> np.ndarray:
+    return np.asarray(value_in(x, "rad", name), dtype=float)
 
 
 def model_amplitudes(
@@ -88,10 +105,10 @@ def model_amplitudes(
     >>> bool(np.allclose(a1, a2))   # source midway between the rings: equal amplitudes
     True
     """
-    c1 = _trail(c1_rad)
-    s12 = _trail(s12_rad)
-    y = np.asarray(y_rad, dtype=float)
-    sig = np.asarray(sigma_rad, dtype=float)
+    c1 = _trail(c1_rad, "c1_rad")
+    s12 = _trail(s12_rad, "s12_rad")
+    y = _rad(y_rad, "y_rad")
+    sig = _rad(sigma_rad, "sigma_rad")
     amp = _trail(amplitude) * np.asarray(gains, dtype=float)
     x1 = y - c1
     x2 = c1 + s12 - y
@@ -119,9 +136,9 @@ def offset_difference_rad(amp1, amp2, sigma_rad, s12_rad) -> np.ndarray:
     >>> offset_difference_rad(a1, a2, sig, 1e-3).round(12)   # = C1 + C2 - 2 Y
     array([0.0006, 0.0006, 0.0006, 0.0006])
     """
-    sig = np.asarray(sigma_rad, dtype=float)
+    sig = _rad(sigma_rad, "sigma_rad")
     with np.errstate(divide="ignore", invalid="ignore"):
-        return 2.0 * sig**2 / _trail(s12_rad) * _log_ratio(amp1, amp2)
+        return 2.0 * sig**2 / _trail(s12_rad, "s12_rad") * _log_ratio(amp1, amp2)
 
 
 def pair_separation_rad(diff_rad, pairs=DEFAULT_PAIRS) -> np.ndarray:
@@ -129,7 +146,7 @@ def pair_separation_rad(diff_rad, pairs=DEFAULT_PAIRS) -> np.ndarray:
 
     ``diff_rad`` is the output of :func:`offset_difference_rad` (..., N).
     """
-    d = np.asarray(diff_rad, dtype=float)
+    d = _rad(diff_rad, "diff_rad")
     a = np.array([p[0] for p in pairs])
     b = np.array([p[1] for p in pairs])
     return np.mean(0.5 * (d[..., a] - d[..., b]), axis=-1)
@@ -151,7 +168,9 @@ def roll_from_separation_rad(c_sep_rad, du_rad, dv_rad, *, method="aligned") -> 
     """
     if method not in ROLL_METHODS:
         raise InputError(f"roll method {method!r}: expected one of {', '.join(ROLL_METHODS)}")
-    c = np.asarray(c_sep_rad, dtype=float)
+    c = _rad(c_sep_rad, "c_sep_rad")
+    du_rad = value_in(du_rad, "rad", "du_rad")
+    dv_rad = value_in(dv_rad, "rad", "dv_rad")
     if method == "naive":
         return np.arcsin(np.clip(-c / dv_rad, -1.0, 1.0))
     r = np.hypot(du_rad, dv_rad)
@@ -240,7 +259,10 @@ def roll_variance_rad2(
     """
     a1 = np.asarray(amp1, dtype=float)
     a2 = np.asarray(amp2, dtype=float)
-    sig = np.asarray(sigma_rad, dtype=float)
+    sig = _rad(sigma_rad, "sigma_rad")
+    s12_rad = value_in(s12_rad, "rad", "s12_rad")
+    du_rad = value_in(du_rad, "rad", "du_rad")
+    dv_rad = value_in(dv_rad, "rad", "dv_rad")
     k = 2.0 * sig**2 / _trail(s12_rad)
     with np.errstate(divide="ignore", invalid="ignore"):
         var_d = k**2 * ((np.asarray(noise1) / a1) ** 2 + (np.asarray(noise2) / a2) ** 2)
@@ -274,13 +296,13 @@ def cross_scan_position(
     """
     if form not in ("exact", "printed"):
         raise InputError(f"form: expected 'exact' or 'printed', got {form!r}")
-    sig = np.asarray(sigma_rad, dtype=float)
-    s12 = np.asarray(s12_rad, dtype=float)
+    sig = _rad(sigma_rad, "sigma_rad")
+    s12 = _rad(s12_rad, "s12_rad")
     with np.errstate(divide="ignore", invalid="ignore"):
         term = np.mean(sig**2 * _log_ratio(amp1, amp2), axis=-1)
         if form == "exact":
             term = term / s12
-    c1 = -0.5 * s12 + term + np.mean(np.asarray(y_rad, dtype=float), axis=-1)
+    c1 = -0.5 * s12 + term + np.mean(_rad(y_rad, "y_rad"), axis=-1)
     return c1, c1 + s12
 
 
@@ -295,7 +317,7 @@ def effective_boresight(omega_rad, c_rad) -> np.ndarray:
     >>> float(effective_boresight(1.5, 0.01))
     1.49
     """
-    return np.asarray(omega_rad, dtype=float) - np.asarray(c_rad, dtype=float)
+    return _rad(omega_rad, "omega_rad") - _rad(c_rad, "c_rad")
 
 
 # ------------------------------------------------------------- single ring
@@ -332,6 +354,8 @@ def single_ring_fit(amp, sigma_rad, y_rad, *, noise=1.0, n_iter=50) -> SingleRin
     >>> round(float(f.c_rad), 10), round(float(f.amplitude), 10)
     (0.0013, 2.0)
     """
+    y_rad = value_in(y_rad, "rad", "y_rad")
+    sigma_rad = value_in(sigma_rad, "rad", "sigma_rad")
     a, y, sig, nz = np.broadcast_arrays(
         *(np.asarray(x, dtype=float) for x in (amp, y_rad, sigma_rad, noise))
     )
@@ -384,7 +408,7 @@ def single_ring_chi2_profile(amp, sigma_rad, instrument, rho_grid_rad, *, noise=
     SingleRingFit with arrays of shape (..., M).
     """
     a = np.asarray(amp, dtype=float)[..., None, :]
-    y = instrument.cross_scan_rad(np.asarray(rho_grid_rad, dtype=float))  # (M, N)
+    y = instrument.cross_scan_rad(_rad(rho_grid_rad, "rho_grid_rad"))  # (M, N)
     nz = np.asarray(noise, dtype=float)
     if nz.ndim:
         nz = nz[..., None, :]
