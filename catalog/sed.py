@@ -16,6 +16,12 @@ IRAS bands are evaluated monochromatically at their nominal wavelengths 12, 25, 
 (``nu = c / lambda``); the solvers take the IRAS fluxes as quoted (for a nu^-1 spectrum,
 i.e. not colour-corrected: see docs/sed.md for why and how large the correction would be).
 
+Parameters carry their unit in their name (``nu_hz``, ``t_k``, ``s_jy``) or docstring
+(``s60``: Jy); each may also be an astropy Quantity of a compatible unit, converted to that
+unit (``857 * u.GHz``, ``300 * u.mJy``); a Quantity of another kind (a wavelength where a
+frequency is expected: no spectral equivalency is applied) raises
+:class:`~catalog.errors.InputError` naming the parameter.
+
 All solvers are vectorised over sources: the 1-D root finds (temperature from a flux
 ratio, warm temperature of the two-component model) run as array iterations, with no
 Python loop over sources.
@@ -28,6 +34,8 @@ from functools import lru_cache
 
 import numpy as np
 from scipy import constants as _const
+
+from catalog.quantities import value_in, values_in
 
 H_PLANCK = _const.h
 K_BOLTZMANN = _const.k
@@ -86,11 +94,11 @@ def greybody_jy(nu_hz, n, t_k, beta):
 
     Parameters
     ----------
-    nu_hz : array_like
-        Frequency (Hz).
-    n : array_like
+    nu_hz : array_like or Quantity
+        Frequency (Hz, or a Quantity of any frequency unit).
+    n : array_like or Quantity
         Normalisation ``N`` (Jy; see the module docstring).
-    t_k : array_like
+    t_k : array_like or Quantity
         Temperature (K).
     beta : float or array_like
         Emissivity index.
@@ -104,8 +112,9 @@ def greybody_jy(nu_hz, n, t_k, beta):
     --------
     >>> s = greybody_jy(857e9, 1.0, 20.0, 2.0)  # doctest: +SKIP
     """
-    nu = np.asarray(nu_hz, dtype=float)
-    t = np.asarray(t_k, dtype=float)
+    nu = np.asarray(value_in(nu_hz, "Hz", "nu_hz"), dtype=float)
+    t = np.asarray(value_in(t_k, "K", "t_k"), dtype=float)
+    n = value_in(n, "Jy", "n")
     x = nu / NU_REF_HZ
     with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
         return (
@@ -174,13 +183,25 @@ def temperature_from_ratio(ratio, nu_a_hz, nu_b_hz, beta, *, n_newton=3):
 
     Table inversion followed by Newton steps on ``log ratio`` in ``1/T`` (vectorised).
 
+    Parameters
+    ----------
+    ratio : array_like
+        Flux ratio ``S(nu_a) / S(nu_b)`` (a dimensionless Quantity such as Jy / mJy is
+        converted to a pure number).
+    nu_a_hz, nu_b_hz : float
+        Frequencies (Hz, or Quantities of any frequency unit).
+    beta : float
+        Emissivity index.
+
     Returns
     -------
     t_k : ndarray
         Temperature (K), NaN where no greybody of this ``beta`` has that ratio.
     ok : ndarray of bool
     """
-    ratio = np.asarray(ratio, dtype=float)
+    ratio = np.asarray(value_in(ratio, "", "ratio"), dtype=float)
+    nu_a_hz = value_in(nu_a_hz, "Hz", "nu_a_hz")
+    nu_b_hz = value_in(nu_b_hz, "Hz", "nu_b_hz")
     with np.errstate(divide="ignore", invalid="ignore"):
         log_r = np.log(ratio)
     tab_lr, tab_inv_t = _ratio_table(float(nu_a_hz), float(nu_b_hz), float(beta))
@@ -204,7 +225,7 @@ def solve_greybody(s60, s100, *, beta=2.3) -> GreybodyFit:
     Parameters
     ----------
     s60, s100 : array_like
-        IRAS 60 and 100 um flux densities (Jy).
+        IRAS 60 and 100 um flux densities (Jy, or Quantities of any flux-density unit).
     beta : float
         Emissivity index (2.3 for galactic sources).
 
@@ -219,7 +240,9 @@ def solve_greybody(s60, s100, *, beta=2.3) -> GreybodyFit:
     >>> fit = solve_greybody([10.0], [20.0])  # doctest: +SKIP
     >>> fit.t_k, fit.predict_jy(857e9)  # doctest: +SKIP
     """
-    s60, s100 = np.broadcast_arrays(np.asarray(s60, float), np.asarray(s100, float))
+    s60 = np.asarray(value_in(s60, "Jy", "s60"), float)
+    s100 = np.asarray(value_in(s100, "Jy", "s100"), float)
+    s60, s100 = np.broadcast_arrays(s60, s100)
     good = np.isfinite(s60) & np.isfinite(s100) & (s60 > 0) & (s100 > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(good, s60 / s100, np.nan)
@@ -240,9 +263,9 @@ def fit_greybody(s_jy, e_jy, nu_hz, *, beta=2.3, n_iter=30) -> GreybodyFit:
     Parameters
     ----------
     s_jy, e_jy : array_like, shape (n_bands, n_sources)
-        Fluxes and 1-sigma errors (Jy).
+        Fluxes and 1-sigma errors (Jy, or Quantities of any flux-density unit).
     nu_hz : sequence of float, length n_bands
-        Band frequencies; the last two (lowest frequencies, e.g. 60 and 100 um) seed the fit.
+        Band frequencies (Hz; a frequency Quantity, or a list of them, is converted); the last two (lowest frequencies, e.g. 60 and 100 um) seed the fit.
     beta : float
         Emissivity index.
 
@@ -256,9 +279,9 @@ def fit_greybody(s_jy, e_jy, nu_hz, *, beta=2.3, n_iter=30) -> GreybodyFit:
     >>> nu = [IRAS_NU_HZ[25], IRAS_NU_HZ[60], IRAS_NU_HZ[100]]  # doctest: +SKIP
     >>> fit = fit_greybody([[1.0], [10.0], [20.0]], [[0.1], [1.0], [2.0]], nu)  # doctest: +SKIP
     """
-    s = np.atleast_2d(np.asarray(s_jy, float))
-    e = np.atleast_2d(np.asarray(e_jy, float))
-    nu = np.asarray(nu_hz, float).reshape(-1, 1)
+    s = np.atleast_2d(np.asarray(value_in(s_jy, "Jy", "s_jy"), float))
+    e = np.atleast_2d(np.asarray(value_in(e_jy, "Jy", "e_jy"), float))
+    nu = np.asarray(values_in(nu_hz, "Hz", "nu_hz"), float).reshape(-1, 1)
     order = np.argsort(nu[:, 0])  # ascending frequency: [0] = 100 um, [1] = 60 um
     i_lo, i_hi = order[0], order[1]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -429,9 +452,9 @@ def solve_two_component(
     Parameters
     ----------
     s25, s60, s100 : array_like
-        IRAS flux densities (Jy, as quoted).
+        IRAS flux densities (Jy, as quoted; or Quantities of any flux-density unit).
     t_cold_k : float or array_like
-        Cold temperature (20.9 K, as in the 2003 study); an array (per source) serves observed-frame
+        Cold temperature (K, or a temperature Quantity) (20.9 K, as in the 2003 study); an array (per source) serves observed-frame
         fits of redshifted galaxies (``T_c / (1 + z)``).
     beta : float
         Emissivity index of both components (2).
@@ -450,7 +473,14 @@ def solve_two_component(
     >>> fit = solve_two_component([1.0], [10.0], [20.0])  # doctest: +SKIP
     >>> fit.t_warm_k, fit.n_cold, fit.predict_jy(857e9)  # doctest: +SKIP
     """
-    s25, s60, s100 = np.broadcast_arrays(*(np.asarray(v, float) for v in (s25, s60, s100)))
+    s25, s60, s100 = np.broadcast_arrays(
+        *(
+            np.asarray(value_in(v, "Jy", name), float)
+            for v, name in ((s25, "s25"), (s60, "s60"), (s100, "s100"))
+        )
+    )
+    t_cold_k = value_in(t_cold_k, "K", "t_cold_k")
+    x0_inv_t = value_in(x0_inv_t, "1/K", "x0_inv_t")
     shape = s25.shape
     s25, s60, s100 = s25.ravel(), s60.ravel(), s100.ravel()
     nu25, nu60, nu100 = IRAS_NU_HZ[25], IRAS_NU_HZ[60], IRAS_NU_HZ[100]
@@ -523,7 +553,11 @@ def warm_only_fallback(s60, s100, *, beta=2.0, t_cold_k=T_COLD_K) -> TwoComponen
 
     Used for galaxies whose 25 um flux is an upper limit. Requires ``T > t_cold_k`` like the
     full model (otherwise the source is reported as having no physical solution).
+    ``s60``, ``s100`` (Jy) and ``t_cold_k`` (K) may be Quantities of compatible units.
     """
+    s60 = value_in(s60, "Jy", "s60")
+    s100 = value_in(s100, "Jy", "s100")
+    t_cold_k = value_in(t_cold_k, "K", "t_cold_k")
     g = solve_greybody(s60, s100, beta=beta)
     ok = g.ok & (g.t_k > np.asarray(t_cold_k, float))
     reason = np.where(g.ok & ~ok, REASON_COLD_COLOUR, g.reason)
