@@ -20,6 +20,8 @@ passed explicitly. A missing or malformed file raises :class:`~catalog.errors.In
 
 from __future__ import annotations
 
+import math
+import numbers
 from dataclasses import dataclass, field
 from functools import lru_cache
 from importlib import resources
@@ -28,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from catalog.errors import InputError
+from catalog.quantities import value_in
 from catalog.sed import C_LIGHT, greybody_jy
 
 PLANCK_CHANNELS_GHZ = (353, 545, 857)
@@ -79,14 +82,14 @@ class Bandpass:
         Parameters
         ----------
         s_nu_jy : array_like, shape (..., len(nu_hz))
-            Flux densities (Jy) on the bandpass grid.
+            Flux densities (Jy, or a Quantity of any flux-density unit) on the bandpass grid.
 
         Examples
         --------
         >>> bp = load_planck_bandpass(857)  # doctest: +SKIP
         >>> bp.band_flux_jy(bp.nu_c_hz / bp.nu_hz)  # a nu^-1 spectrum -> 1.0  # doctest: +SKIP
         """
-        s = np.asarray(s_nu_jy, dtype=float)
+        s = np.asarray(value_in(s_nu_jy, "Jy", "s_nu_jy"), dtype=float)
         num = np.trapezoid(s * self.transmission, self.nu_hz, axis=-1)
         return num / self._norm()
 
@@ -102,6 +105,7 @@ class Bandpass:
 
         Interpolated (cubic spline in log T, log factor) from a table computed once per
         ``beta`` on 2-20,000 K; relative interpolation error below 1e-7. NaN outside.
+        ``t_k`` may be a temperature Quantity (converted to K).
         """
         from scipy.interpolate import CubicSpline
 
@@ -116,7 +120,7 @@ class Bandpass:
                 fac[i0 : i0 + 100] = self.band_flux_jy(spec) / mono
             self._cache[key] = (log_t, CubicSpline(log_t, np.log(fac)))
         log_t, spline = self._cache[key]
-        t = np.asarray(t_k, dtype=float)
+        t = np.asarray(value_in(t_k, "K", "t_k"), dtype=float)
         with np.errstate(divide="ignore", invalid="ignore"):
             lt = np.log(t)
         inside = np.isfinite(lt) & (lt >= log_t[0]) & (lt <= log_t[-1])
@@ -139,14 +143,29 @@ def _clean(name, nu_c_hz, nu_hz, tr, source) -> Bandpass:
     return Bandpass(name=name, nu_c_hz=float(nu_c_hz), nu_hz=nu_hz, transmission=tr, source=source)
 
 
-@lru_cache(maxsize=16)
-def load_planck_bandpass(freq_ghz: int, path: str | None = None) -> Bandpass:
+def _planck_channel(freq_ghz) -> int:
+    """The HFI channel (GHz, an int of PLANCK_CHANNELS_GHZ) that ``freq_ghz`` names, exactly."""
+    f = value_in(freq_ghz, "GHz", "freq_ghz")
+    expected = (
+        f"expected one of the available channels {', '.join(map(str, PLANCK_CHANNELS_GHZ))} GHz"
+    )
+    if isinstance(f, bool) or not isinstance(f, numbers.Real) or not math.isfinite(f):
+        raise InputError(f"freq_ghz: got {freq_ghz!r}; {expected} (a number or a Quantity)")
+    for ch in PLANCK_CHANNELS_GHZ:
+        # the tolerance only absorbs unit-conversion round-off (0.857 THz -> 857.0000000000001)
+        if abs(f - ch) <= 1e-9 * ch:
+            return ch
+    raise InputError(f"freq_ghz: got {freq_ghz!r}, not an available channel; {expected}")
+
+
+def load_planck_bandpass(freq_ghz, path: str | None = None) -> Bandpass:
     """Channel-averaged Planck HFI bandpass (RIMO R3.00) for 353, 545 or 857 GHz.
 
     Parameters
     ----------
-    freq_ghz : int
-        353, 545 or 857.
+    freq_ghz : int or Quantity
+        353, 545 or 857 (GHz), or a frequency Quantity equal to one of them
+        (``0.857 * u.THz``). Any other frequency is refused, not rounded to a channel.
     path : str, optional
         A ``bandpass<F>__planck2018.csv`` file (columns ``wavenumber_invcm``,
         ``transmission``) or ``HFI_RIMO_R3.00.fits``; default: the copy shipped with
@@ -155,7 +174,8 @@ def load_planck_bandpass(freq_ghz: int, path: str | None = None) -> Bandpass:
     Raises
     ------
     InputError
-        When the file is missing or lacks its columns / HDU.
+        When ``freq_ghz`` is not one of the channels (the message lists them), or the
+        file is missing or lacks its columns / HDU.
 
     Examples
     --------
@@ -163,9 +183,11 @@ def load_planck_bandpass(freq_ghz: int, path: str | None = None) -> Bandpass:
     >>> round(float(bp.band_flux_jy(bp.nu_c_hz / bp.nu_hz)), 12)  # a nu^-1 spectrum
     1.0
     """
-    freq_ghz = int(freq_ghz)
-    if freq_ghz not in PLANCK_CHANNELS_GHZ:
-        raise InputError(f"freq_ghz: got {freq_ghz}; expected one of {PLANCK_CHANNELS_GHZ}")
+    return _load_planck_bandpass(_planck_channel(freq_ghz), path)
+
+
+@lru_cache(maxsize=16)
+def _load_planck_bandpass(freq_ghz: int, path: str | None) -> Bandpass:
     name = f"planck_{freq_ghz}"
     nu_c = freq_ghz * 1e9
     if path is None:
@@ -203,6 +225,11 @@ def load_planck_bandpass(freq_ghz: int, path: str | None = None) -> Bandpass:
         tr = df["transmission"].to_numpy(float)
     # wavenumber (cm^-1) -> frequency: nu = c k, c in cm/s.
     return _clean(name, nu_c, k * C_LIGHT * 100.0, tr, str(p))
+
+
+# the cache is keyed by the validated channel (a Quantity is not hashable)
+load_planck_bandpass.cache_clear = _load_planck_bandpass.cache_clear
+load_planck_bandpass.cache_info = _load_planck_bandpass.cache_info
 
 
 @lru_cache(maxsize=16)
