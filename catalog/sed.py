@@ -199,7 +199,7 @@ def temperature_from_ratio(ratio, nu_a_hz, nu_b_hz, beta, *, n_newton=3):
         Temperature (K), NaN where no greybody of this ``beta`` has that ratio.
     ok : ndarray of bool
     """
-    ratio = np.asarray(value_in(ratio, "", "ratio"), dtype=float)
+    ratio = np.asarray(value_in(ratio, "1", "ratio"), dtype=float)
     nu_a_hz = value_in(nu_a_hz, "Hz", "nu_a_hz")
     nu_b_hz = value_in(nu_b_hz, "Hz", "nu_b_hz")
     with np.errstate(divide="ignore", invalid="ignore"):
