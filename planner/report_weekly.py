@@ -498,7 +498,14 @@ def render_weekly_report(result) -> str:
                 f"{float(r['total']):.2f}"
                 for _, r in part.iterrows()
             )
-            + f"); the weekly minimum, mean and maximum are over the {n_full} complete weeks.</p>"
+            + (
+                f"); the weekly minimum, mean and maximum are over the {n_full} complete "
+                f"week{'s' if n_full != 1 else ''}.</p>"
+                if n_full
+                # (no complete week: the figures describe the partial one, see _complete)
+                else "); the mission is shorter than a week: the weekly minimum, mean and "
+                "maximum describe its partial week.</p>"
+            )
         )
 
     rows = []

@@ -271,6 +271,21 @@ def test_a_partial_last_week_is_not_called_a_week_below_one(tmp_path):
     assert "a partial week (0.10 days)" in stub and "below one" not in stub
 
 
+def test_a_mission_shorter_than_a_week_says_its_figures_are_its_partial_week(tmp_path):
+    from planner.availability import plan_weekly
+    from planner.instrument import Instrument
+    from tests.planner.test_sweep import AnalyticModel, small_real_catalog
+
+    res = plan_weekly(
+        small_real_catalog(n=400), "ecliptic", Instrument.load("planck-hfi-857"),
+        AnalyticModel(), mission_days=3.0,
+    )  # fmt: skip
+    assert list(res.weekly["complete"]) == [False]
+    text = " ".join(report.write_weekly_report(res, tmp_path / "r.html").read_text().split())
+    assert "over the 0 complete weeks" not in text
+    assert "the weekly minimum, mean and maximum describe its partial week" in text
+
+
 def test_a_sweep_without_a0_does_not_claim_an_ecliptic_baseline(tmp_path):
     table, weekly = fake_sweep()
     text = report.write_sweep_report(table, {}, weekly, tmp_path / "a.html").read_text()
