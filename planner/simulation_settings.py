@@ -194,7 +194,8 @@ class SimulationSettings:
         # seed=2003.0 and seed=np.int64(2003) are the default settings, with its hash.
         for name, unit in (("rho_deg", "deg"), ("requirement_axis_arcmin", "arcmin"),
                            ("requirement_arcmin", "arcmin"), ("step_arcmin", "arcmin"),
-                           ("phase_bin_deg", "deg")):  # fmt: skip
+                           ("phase_bin_deg", "deg"), ("phase_err_arcmin", "arcmin"),
+                           ("spin_axis_err_arcsec", "arcsec")):  # fmt: skip
             if hasattr(self, name):
                 object.__setattr__(self, name, value_in(getattr(self, name), unit, name))
         for name in ("seed", "realisations", "n_positions", "max_repointings"):
@@ -203,10 +204,20 @@ class SimulationSettings:
                 if float(v) != int(v):
                     raise InputError(f"{name}: expected an integer, got {v!r}")
                 object.__setattr__(self, name, int(v))
-        for name in ("requirement_arcmin", "step_arcmin", "detect_sigma", "phase_bin_deg"):
+        for name in ("seed", "realisations", "n_positions", "max_repointings"):
             v = getattr(self, name, None)
-            if isinstance(v, np.floating | np.integer):
-                object.__setattr__(self, name, float(v))
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise InputError(f"{name}: expected an integer, got {v!r}")
+        if not 0 <= self.seed < 2**63:
+            raise InputError(f"seed: expected an integer in [0, 2**63), got {self.seed}")
+        for name in ("requirement_arcmin", "step_arcmin", "detect_sigma", "phase_bin_deg",
+                     "phase_err_arcmin", "spin_axis_err_arcsec"):  # fmt: skip
+            v = getattr(self, name, None)
+            if v is None and name == "step_arcmin":
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+                raise InputError(f"{name}: expected a number, got {v!r}")
+            object.__setattr__(self, name, float(v))
         # the reading of each step that the criterion implies, unless set explicitly
         if self.criterion in CRITERION_DEFAULTS:
             for name, val in CRITERION_DEFAULTS[self.criterion].items():

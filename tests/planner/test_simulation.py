@@ -517,3 +517,22 @@ def test_one_repointing_simulates_and_writes_its_outputs(inst, tmp_path):
     names = {Path(p).name for p in paths.values()}
     assert "usability.npz" in names and "separation.csv" in names
     assert "sim_contour.png" not in names and "sim_area_vs_rho.png" in names
+
+
+def test_settings_convert_error_quantities_and_refuse_bad_numbers(inst):
+    import astropy.units as u
+
+    # the knowledge errors in another unit of angle: the same settings (same hash) as the
+    # plain numbers in the units their names carry
+    q = small(phase_err_arcmin=(1 / 3) * u.deg, spin_axis_err_arcsec=(1 / 60) * u.arcmin)
+    plain = small(phase_err_arcmin=20.0, spin_axis_err_arcsec=1.0)
+    assert q.phase_err_arcmin == pytest.approx(20.0) and q.spin_axis_err_arcsec == pytest.approx(
+        1.0
+    )
+    assert small(phase_err_arcmin=20 * u.arcmin).hash(inst) == plain.hash(inst)
+    for kw, name in ((dict(seed="x"), "seed"), (dict(seed=-1), "seed"),
+                     (dict(detect_sigma="5"), "detect_sigma"),
+                     (dict(realisations="10"), "realisations"),
+                     (dict(phase_err_arcmin=1 * u.s), "phase_err_arcmin")):  # fmt: skip
+        with pytest.raises(InputError, match=name):
+            small(**kw)
