@@ -648,5 +648,22 @@ def write_weekly_report(result, path: str | os.PathLike) -> Path:
     --------
     >>> write_weekly_report(result, "reports/ecliptic/report.html")  # doctest: +SKIP
     """
+    from catalog.errors import InputError  # noqa: PLC0415
+
+    missing = [
+        k for k in ("weekly", "crossings", "summary", "provenance") if not hasattr(result, k)
+    ]
+    if missing:
+        raise InputError(
+            f"result: got {type(result).__name__}, without {', '.join(missing)}; expected the "
+            "WeeklyResult that plan_weekly returns"
+        )
+    p = Path(path)
+    if p.is_dir() or p.suffix.lower() not in (".html", ".htm"):
+        raise InputError(
+            f"path: {p} is {'a folder' if p.is_dir() else 'not an .html file'}; expected the "
+            "report's file name, e.g. reports/ecliptic/report.html (write_weekly_outputs "
+            "takes a folder and writes the report there with the tables)"
+        )
     text = render_weekly_report(result)
-    return atomic_write_text(path, text)
+    return atomic_write_text(p, text)

@@ -548,3 +548,16 @@ def test_a_sinusoidal_report_names_its_parameters():
     assert strategy_text({"name": "ecliptic", "params": {"ring_hours": 2.0}}) == (
         "ecliptic (ring_hours 2)"
     )
+
+
+def test_write_weekly_report_names_what_it_expected(tmp_path):
+    from catalog.errors import InputError
+
+    res = fake_weekly_result()
+    with pytest.raises(InputError, match="expected the WeeklyResult"):
+        report.write_weekly_report(res.summary, tmp_path / "s.html")  # (a dict)
+    with pytest.raises(InputError, match="a folder"):
+        report.write_weekly_report(res, tmp_path)
+    with pytest.raises(InputError, match="not an .html file"):
+        report.write_weekly_report(res, tmp_path / "rep2")
+    assert not (tmp_path / "rep2").exists() and not (tmp_path / "s.html").exists()
