@@ -44,6 +44,7 @@ tabulated by :func:`planner.simulation.run_simulation` on a grid over
 from __future__ import annotations
 
 import io
+import itertools
 import json
 from pathlib import Path
 
@@ -231,23 +232,6 @@ class UsabilityModel:
                 table = np.concatenate([table, table], axis=i)
         return axes, np.ascontiguousarray(table, dtype=float)
 
-    def _interpolator(self, which: str):
-        """scipy's linear interpolator of the ``"nominal"`` or ``"gap"`` table, built on
-        first use: :meth:`evaluate_many` does without it, so a sweep's workers never import
-        scipy.interpolate (about a second of CPU each)."""
-        cache = self.__dict__.setdefault("_interpolators", {})
-        hit = cache.get(which)
-        if hit is None:
-            from scipy.interpolate import RegularGridInterpolator  # noqa: PLC0415
-
-            axes, table = (
-                (self._axes, self._table)
-                if which == "nominal"
-                else (self._gap_axes, self._gap_table)
-            )
-            hit = cache[which] = RegularGridInterpolator(axes, table, method="linear")
-        return hit
-
     # -- evaluation --------------------------------------------------------------------
     def __call__(self, snr, psi_deg, rho_deg, *, requirement_arcmin=None, step_arcmin=None):
         """``P_use`` for arrays of SNR, phase and roll (broadcast together), in [0, 1].
@@ -295,28 +279,20 @@ class UsabilityModel:
         self._check_query(snr, psi, rho, req, step)
         logs, psi, gap, wide = self._passage_terms(snr, psi, step)
 
-        def ev(axes, interp, second):
-            pts = np.stack(
-                [
-                    np.clip(logs, axes[0][0], axes[0][-1]),
-                    np.clip(second, axes[1][0], axes[1][-1]),
-                    np.clip(rho, axes[2][0], axes[2][-1]),
-                    np.clip(req, axes[3][0], axes[3][-1]),
-                ],
-                axis=-1,
-            )
-            return interp(pts.reshape(-1, 4)).reshape(snr.shape)
+        def ev(axes, table, second):
+            pts = [logs, second, rho, req]
+            return self._multilinear(axes, table, [p.reshape(-1) for p in pts]).reshape(snr.shape)
 
-        out = ev(self._axes, self._interpolator("nominal"), psi)
+        out = ev(self._axes, self._table, psi)
         if np.any(wide):
             g = self._gap_axis
-            gap_interp = self._interpolator("gap")
-            p_w = ev(self._gap_axes, gap_interp, gap)
+            gax, gtab = self._gap_axes, self._gap_table
+            p_w = ev(gax, gtab, gap)
             if g.size >= 2:
                 # beyond the widest simulated gap: linear extrapolation of the last two
                 # nodes, never above the widest node's value
-                p_last = ev(self._gap_axes, gap_interp, np.full_like(gap, g[-1]))
-                p_prev = ev(self._gap_axes, gap_interp, np.full_like(gap, g[-2]))
+                p_last = ev(gax, gtab, np.full_like(gap, g[-1]))
+                p_prev = ev(gax, gtab, np.full_like(gap, g[-2]))
                 slope = (p_last - p_prev) / (g[-1] - g[-2])
                 extra = np.clip(p_last + slope * (gap - g[-1]), 0.0, p_last)
                 p_w = np.where(gap > g[-1], extra, p_w)
@@ -476,12 +452,57 @@ class UsabilityModel:
                 )
 
     @staticmethod
-    def _cell(axis, x):
-        """Lower node index and weight of ``x`` (clipped to the axis) on a linear axis."""
+    def _cell(axis, x, side: str = "left"):
+        """Lower node index and weight of ``x`` (clipped to the axis) on a linear axis.
+
+        ``side``: which cell a value on an inner node falls in, ``"left"`` (the cell below,
+        weight 1) or ``"right"`` (the cell above, weight 0, as scipy's
+        ``RegularGridInterpolator`` chooses; :meth:`_multilinear`).
+        """
         x = np.clip(x, axis[0], axis[-1])
-        i = np.clip(np.searchsorted(axis, x, side="left") - 1, 0, axis.size - 2)
+        i = np.clip(np.searchsorted(axis, x, side=side) - 1, 0, axis.size - 2)
         t = (x - axis[i]) / (axis[i + 1] - axis[i])
         return i, t
+
+    @classmethod
+    def _multilinear(cls, axes, values, points) -> np.ndarray:
+        """Linear interpolation of ``values`` on the regular grid ``axes`` at ``points``.
+
+        The floats of ``scipy.interpolate.RegularGridInterpolator(axes, values,
+        method="linear")`` at the points clipped to the grid, bit for bit (checked in
+        ``tests/planner/test_usability.py``): the same cells (a value on an inner node in the
+        cell above it), the same weights, and the same sum, corner by corner in
+        ``itertools.product`` order with each corner's weight multiplied axis by axis, as
+        its ``_evaluate_linear`` does.  Done here in numpy because importing
+        ``scipy.interpolate`` cost ``plan weekly`` ~0.4 s of CPU, more than it evaluates.
+        :meth:`_bilinear_pairs` (:meth:`evaluate_many`) sums in another order (the roll and
+        requirement axes first), so its values agree only to float rounding: it cannot
+        stand in for this one without changing the plans' floats.
+
+        Parameters
+        ----------
+        axes : sequence of ndarray
+            Strictly increasing axes, each of two nodes or more.
+        values : ndarray
+            Table of shape ``tuple(a.size for a in axes)``.
+        points : sequence of ndarray
+            One coordinate array (N,) per axis (clipped to the axis).
+
+        Returns
+        -------
+        ndarray (N,)
+        """
+        cells = [cls._cell(ax, x, side="right") for ax, x in zip(axes, points, strict=True)]
+        lower = [(i, 1.0 - t) for i, t in cells]
+        upper = [(i + 1, t) for i, t in cells]
+        out = np.zeros(np.shape(points[0]))
+        for corner in itertools.product(*zip(lower, upper, strict=True)):
+            index, weights = zip(*corner, strict=True)
+            w = weights[0]
+            for wk in weights[1:]:
+                w = w * wk
+            out = out + values[index] * w
+        return out
 
     @classmethod
     def _bilinear_many(cls, axes, values, logs, second, rho, req) -> np.ndarray:
@@ -540,7 +561,6 @@ class UsabilityModel:
         state = dict(self.__dict__)
         # derived on demand: not worth pickling to a worker
         state.pop("_pair_tables", None)
-        state.pop("_interpolators", None)
         return state
 
     @property

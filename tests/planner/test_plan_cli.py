@@ -246,11 +246,17 @@ def test_missing_usability_file(tmp_path, capsys, catalog_file):
     assert rc != 0 and "nope.npz" in err and "not found" in err
 
 
-def test_plan_weekly_with_saved_real_model(tmp_path, capsys, catalog_file):
-
+@pytest.fixture(scope="module")
+def quick_model_file(tmp_path_factory):
+    """A real (quick-grid) usability model saved as a file, and the model."""
+    tmp = tmp_path_factory.mktemp("quick")
     inst = Instrument.load("planck-hfi-857")
-    model = usability.get_or_build(inst, usability.quick_settings(), cache_dir=tmp_path / "c")
-    f = model.save(tmp_path / "quick.npz")
+    model = usability.get_or_build(inst, usability.quick_settings(), cache_dir=tmp / "c")
+    return model.save(tmp / "quick.npz"), model
+
+
+def test_plan_weekly_with_saved_real_model(tmp_path, capsys, catalog_file, quick_model_file):
+    f, model = quick_model_file
     out = tmp_path / "real"
     rc = main(
         [
@@ -292,6 +298,27 @@ def test_plan_weekly_with_saved_real_model(tmp_path, capsys, catalog_file):
     err = capsys.readouterr().err
     assert rc != 0 and "instrument" in err
     assert not (tmp_path / "x" / "summary.json").exists()
+
+
+def test_plan_weekly_does_not_import_scipy_interpolate(tmp_path, catalog_file, quick_model_file):
+    # the usability model interpolates in numpy: importing scipy.interpolate cost every
+    # `plan weekly` ~0.4 s of CPU (a fresh interpreter: this one has imported it already)
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from planner.cli import main\n"
+        "rc = main(sys.argv[1:])\n"
+        "print(rc, 'scipy.interpolate' in sys.modules)\n"
+    )
+    args = ["plan", "weekly", "--catalog", str(catalog_file), "--json"]
+    args += ["--usability", str(quick_model_file[0]), "--out", str(tmp_path / "o")]
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
+    assert proc.stdout.splitlines()[-1] == "0 False", proc.stderr
+    assert (tmp_path / "o" / "report.html").exists()  # the report's figures included
 
 
 def test_a_mission_shorter_than_a_week_says_its_figures_are_the_partial_week(

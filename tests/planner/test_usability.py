@@ -328,7 +328,7 @@ def test_bad_query_values(model):
 
 
 def _per_call(m, snr, psi, rhos, reqs, step):
-    # the reference: one ordinary model(...) call (scipy RegularGridInterpolator) per pair
+    # the reference: one ordinary model(...) call per pair
     return np.array(
         [
             [
@@ -350,6 +350,74 @@ def _random_passages(m, n, seed):
     step = rng.uniform(0.8, 7.0, n)  # narrower, wider and far beyond the wide-gap table
     step[::3] = m.step_arcmin
     return snr, psi, step
+
+
+def _grid_points(axes, rng, n):
+    """Query points on a table's axes: random, on every node, midway between nodes, at
+    both ends (each axis drawn independently, so all the mixes occur)."""
+    cols = []
+    for a in axes:
+        pool = np.concatenate([a, 0.5 * (a[1:] + a[:-1]), [a[0], a[-1]] * 5])
+        col = rng.choice(pool, n)
+        col[: n // 3] = rng.uniform(a[0], a[-1], n // 3)
+        cols.append(col)
+    return np.stack(cols, axis=-1)
+
+
+def _scipy_call(m, snr, psi, rho, req, step):
+    """``m(...)`` as it was computed with scipy's RegularGridInterpolator (the reference
+    for the numpy interpolation that replaced it; 1-D inputs of one length)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    logs, psi_eq, gap, wide = m._passage_terms(snr, psi, step)
+
+    def ev(axes, table, second):
+        rgi = RegularGridInterpolator(axes, table, method="linear")
+        cols = [logs, second, rho, req]
+        pts = [np.clip(c, a[0], a[-1]) for c, a in zip(cols, axes, strict=True)]
+        return rgi(np.stack(pts, axis=-1))
+
+    out = ev(m._axes, m._table, psi_eq)
+    g = m._gap_axis
+    p_w = ev(m._gap_axes, m._gap_table, gap)
+    if g.size >= 2:
+        p_last = ev(m._gap_axes, m._gap_table, np.full_like(gap, g[-1]))
+        p_prev = ev(m._gap_axes, m._gap_table, np.full_like(gap, g[-2]))
+        slope = (p_last - p_prev) / (g[-1] - g[-2])
+        extra = np.clip(p_last + slope * (gap - g[-1]), 0.0, p_last)
+        p_w = np.where(gap > g[-1], extra, p_w)
+    out = np.where(wide, p_w, out)
+    return np.clip(np.where(snr <= m.detect_sigma, 0.0, out), 0.0, 1.0)
+
+
+def _single_node_model():
+    # no wide-gap table (the fallback gap axis), one roll and one requirement node (the
+    # duplicated-axis path)
+    return _model([5.0, 20.0, 60.0, 150.0, 700.0], [0.0], [4.4])
+
+
+@pytest.mark.parametrize("which", ["quick", "single-node"])
+def test_interpolation_is_scipys_bit_for_bit(model, which):
+    # __call__ interpolates in numpy since scipy.interpolate cost plan weekly ~0.4 s to
+    # import: the plans must not change by one bit, so both tables, at random points,
+    # nodes, midpoints and edges, and whole calls, are compared with scipy's floats
+    from scipy.interpolate import RegularGridInterpolator
+
+    m = model if which == "quick" else _single_node_model()
+    rng = np.random.default_rng(21)
+    for axes, table in [(m._axes, m._table), (m._gap_axes, m._gap_table)]:
+        pts = _grid_points(axes, rng, 60_000)
+        want = RegularGridInterpolator(axes, table, method="linear")(pts)
+        got = m._multilinear(axes, table, list(pts.T))
+        assert got.tobytes() == want.tobytes()
+        assert np.ptp(want) > 0.5  # a non-trivial comparison
+    snr, psi, step = _random_passages(m, 30_000, 22)
+    # rolls and requirements on their nodes and between them
+    r_ax, q_ax = m.rho_deg, m.requirement_axis_arcmin
+    rho = rng.choice(np.concatenate([r_ax, rng.uniform(r_ax[0], r_ax[-1], 9)]), snr.size)
+    req = rng.choice(np.concatenate([q_ax, rng.uniform(q_ax[0], q_ax[-1], 9)]), snr.size)
+    got = m(snr, psi, rho, requirement_arcmin=req, step_arcmin=step)
+    assert got.tobytes() == _scipy_call(m, snr, psi, rho, req, step).tobytes()
 
 
 def test_evaluate_many_equals_per_call(model):
@@ -376,7 +444,7 @@ def test_evaluate_many_equals_per_call(model):
 def test_evaluate_many_fallback_and_single_node_axes():
     # a random table without a wide-gap grid, one roll node and one requirement node (the
     # interpolator's duplicated-axis path), SNR grid from the detection limit
-    m = _model([5.0, 20.0, 60.0, 150.0, 700.0], [0.0], [4.4])
+    m = _single_node_model()
     assert m.grid_ext is None
     snr, psi, step = _random_passages(m, 2000, 12)
     rhos, reqs = [0.0], [4.4]

@@ -110,7 +110,7 @@ def test_the_reduced_tables_are_kept_per_roll_and_requirement_list():
 
 def test_a_pickled_model_evaluates_many_without_scipy_interpolate():
     # a sweep's worker unpickles the model and calls evaluate_many only: scipy.interpolate
-    # (about a second of imports per worker) is built on first use by __call__ alone
+    # (about a second of imports per worker) is never needed (nor by __call__, since)
     import subprocess
     import sys
 
@@ -128,5 +128,5 @@ def test_a_pickled_model_evaluates_many_without_scipy_interpolate():
     values, imported = out.split("|")
     assert imported == "False"
     np.testing.assert_array_equal(np.array(eval(values)), want)  # noqa: S307 - our own repr
-    # and __call__ still agrees (it builds the interpolator)
+    # and __call__ still agrees (to float rounding: it sums in another order)
     np.testing.assert_allclose(m([50.0, 7.0, 900.0], [10.0, 30.0, 80.0], 0.0)[None, None], want)
