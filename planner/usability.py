@@ -5,7 +5,7 @@ interpolated) is defined in :mod:`planner.usability_model` and importable from h
 This module finds the model to plan with: :func:`load_model` (a file, or the cache, or a
 simulation; extended to cover the rolls and requirements asked for),
 :func:`get_or_build` (the cache keyed by the simulation settings' hash; a model
-simulated by other code is rebuilt, :func:`cached_model`),
+simulated by other code is rebuilt, :func:`cached_model`, :func:`has_current_model`),
 :func:`store_model` (a model ``pointcal simulate`` made, for the planner to reuse),
 :func:`covering_settings`, :func:`model_path`, :func:`check_compatible` and
 :func:`quick_settings` (a small grid for tests and ``pointcal run --quick``).
@@ -29,6 +29,7 @@ __all__ = [
     "check_compatible",
     "covering_settings",
     "get_or_build",
+    "has_current_model",
     "load_model",
     "model_path",
     "quick_settings",
@@ -262,6 +263,36 @@ def cached_model(instrument, settings=None, cache_dir=None) -> UsabilityModel | 
     except InputError:
         return None  # unreadable: rebuilt by get_or_build
     return model if is_current(model, instrument, st) else None
+
+
+def has_current_model(instrument, settings=None, cache_dir=None) -> bool:
+    """Whether the cache holds a current model for ``instrument``/``settings``.
+
+    The test of :func:`cached_model` (the same hashes and code version) on the file's
+    stamp alone (:meth:`UsabilityModel.read_stamp`), without reading the model: a command
+    that only has to say whether a build is coming (``announce_model_build``) then reads
+    the 5 MB file once, when it loads the model, not twice.  A file whose stamp is current
+    but whose tables are corrupt passes here and is rebuilt by :func:`get_or_build`.
+
+    Examples
+    --------
+    >>> from planner.instrument import Instrument
+    >>> has_current_model(Instrument.load("planck-hfi-857"), quick_settings(), "/nonexistent")
+    False
+    """
+    from types import SimpleNamespace  # noqa: PLC0415
+
+    from planner.simulation import SimulationSettings, is_current  # noqa: PLC0415
+
+    st = settings or SimulationSettings()
+    path = model_path(instrument, st, cache_dir)
+    if not path.is_file():
+        return False
+    try:
+        stamp = UsabilityModel.read_stamp(path)
+    except InputError:
+        return False  # unreadable: rebuilt by get_or_build
+    return is_current(SimpleNamespace(**stamp), instrument, st)
 
 
 def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) -> UsabilityModel:

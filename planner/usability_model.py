@@ -87,6 +87,36 @@ def _first_outside(values, axis, eps: float) -> float | None:
     return float(v[bad].flat[0]) if np.any(bad) else None
 
 
+def _check_model_file(path) -> Path:
+    """``path`` as a Path, if it names a file that starts like an .npz archive."""
+    path = Path(path)
+    if path.is_dir():
+        raise InputError(
+            f"{path}: is a folder; expected a usability model file (.npz, written by "
+            "'pointcal simulate' as usability.npz)"
+        )
+    if not path.is_file():
+        raise InputError(f"{path}: usability model file not found")
+    try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read usability model ({exc.strerror})") from None
+    if magic != b"PK\x03\x04":  # an .npz is a zip archive
+        raise InputError(
+            f"{path}: not an .npz archive; expected a usability model .npz written by "
+            "'pointcal simulate' (usability.npz in its --out folder)"
+        )
+    return path
+
+
+def _check_keys(path, files) -> None:
+    """Refuse an archive without every field of a model."""
+    missing = [k for k in _KEYS if k not in files]
+    if missing:
+        raise InputError(f"{path}: not a pointcal usability model (missing {', '.join(missing)})")
+
+
 class UsabilityModel:
     """Tabulated ``P_use(snr, psi, rho)`` with a requirement axis.
 
@@ -685,34 +715,46 @@ class UsabilityModel:
             tmp.write_bytes(buf.getvalue())
         return path
 
+    @staticmethod
+    def read_stamp(path) -> dict[str, str]:
+        """Which simulation made the model file ``path``, read without its tables.
+
+        An .npz is a zip archive whose members ``np.load`` inflates one at a time, when
+        asked: this reads three short strings where :meth:`load` inflates every table
+        (~0.2 s of CPU for the default grid's 5 MB file).  What a cache needs to know
+        whether a file is current (:func:`planner.usability.has_current_model`).
+
+        Returns
+        -------
+        dict
+            ``settings_hash``, ``instrument_hash`` and ``code_version`` (empty when the
+            file predates it, as in :meth:`load`).
+
+        Raises
+        ------
+        InputError
+            Not a model file :meth:`load` could read (its tables are not read, so a
+            corrupt table goes unnoticed here).
+        """
+        path = _check_model_file(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                _check_keys(path, z.files)
+                stamp = {k: str(z[k]) for k in ("settings_hash", "instrument_hash")}
+                stamp["code_version"] = str(z["code_version"]) if "code_version" in z else ""
+        except InputError:
+            raise
+        except Exception as exc:  # zip/npz corruption of any kind
+            raise InputError(f"{path}: cannot read usability model ({exc})") from None
+        return stamp
+
     @classmethod
     def load(cls, path) -> UsabilityModel:
         """Read a model written by :meth:`save` (InputError naming the file if bad)."""
-        path = Path(path)
-        if path.is_dir():
-            raise InputError(
-                f"{path}: is a folder; expected a usability model file (.npz, written by "
-                "'pointcal simulate' as usability.npz)"
-            )
-        if not path.is_file():
-            raise InputError(f"{path}: usability model file not found")
-        try:
-            with open(path, "rb") as fh:
-                magic = fh.read(4)
-        except OSError as exc:
-            raise InputError(f"{path}: cannot read usability model ({exc.strerror})") from None
-        if magic != b"PK\x03\x04":  # an .npz is a zip archive
-            raise InputError(
-                f"{path}: not an .npz archive; expected a usability model .npz written by "
-                "'pointcal simulate' (usability.npz in its --out folder)"
-            )
+        path = _check_model_file(path)
         try:
             with np.load(path, allow_pickle=False) as z:
-                missing = [k for k in _KEYS if k not in z.files]
-                if missing:
-                    raise InputError(
-                        f"{path}: not a pointcal usability model (missing {', '.join(missing)})"
-                    )
+                _check_keys(path, z.files)
                 d = {k: z[k] for k in z.files}
         except InputError:
             raise

@@ -229,7 +229,8 @@ def announce_model_build(
                 settings, rho_deg=rho_deg, requirement_arcmin=requirement_arcmin
             )
         path = usability.model_path(instrument, settings)
-        if usability.cached_model(instrument, settings) is not None:
+        # the file's stamp only: the loader that follows reads the whole model once
+        if usability.has_current_model(instrument, settings):
             return False
     except Exception:  # noqa: BLE001 - a notice must never stop a command
         return False

@@ -151,6 +151,15 @@ def test_announce_model_build_only_when_the_model_is_not_cached(tmp_path, monkey
     _current_model(inst, quick).save(cached)
     assert announce_model_build(inst, quick) is False
     assert capsys.readouterr().err == ""
+    # a cached model is read once, by the loader: the notice reads the file's stamp only
+    # (reading the whole 5 MB default model twice cost a command ~0.2 s)
+    from planner.cli._common import load_model_announced
+    from tests.fakes import count_calls
+
+    loads = count_calls(monkeypatch, usability.UsabilityModel, "load")
+    assert load_model_announced(inst, settings=quick).settings_hash == quick.hash(inst)
+    assert loads == [1]
+    assert capsys.readouterr().err == ""
     # other settings are another cache file: announced again
     assert announce_model_build(inst, None) is True
 

@@ -278,9 +278,11 @@ def test_cached_model_of_other_code_is_rebuilt(inst, tmp_path, monkeypatch):
     m1 = get_or_build(inst, st, cache_dir=tmp_path)
     assert m1.code_version == sim.code_version() != ""
     assert usability.cached_model(inst, st, tmp_path) is not None
+    assert usability.has_current_model(inst, st, tmp_path)
     # the same settings, simulated by another version of the simulation: stale
     monkeypatch.setattr(sim, "SIMULATION_VERSION", sim.SIMULATION_VERSION + 1)
     assert usability.cached_model(inst, st, tmp_path) is None
+    assert not usability.has_current_model(inst, st, tmp_path)
     calls = count_calls(monkeypatch, sim, "run_simulation")
     m2 = get_or_build(inst, st, cache_dir=tmp_path)
     assert calls == [1] and m2.code_version.endswith(f"simulation {sim.SIMULATION_VERSION}")
@@ -301,6 +303,42 @@ def test_model_file_without_a_code_version_is_stale(model, inst, tmp_path):
     np.savez_compressed(path, **d)
     assert UsabilityModel.load(path).code_version == ""
     assert usability.cached_model(inst, quick_settings(), tmp_path) is None
+    assert UsabilityModel.read_stamp(path)["code_version"] == ""
+    assert not usability.has_current_model(inst, quick_settings(), tmp_path)
+
+
+def test_the_stamp_is_read_without_the_tables(model, inst, tmp_path, monkeypatch):
+    # what the cache checks (hashes and code version), without inflating the tables:
+    # the same answer as cached_model for a current, a missing, an empty, a foreign file
+    st = quick_settings()
+    path = usability.model_path(inst, st, tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    assert not usability.has_current_model(inst, st, tmp_path)  # no file
+    path.write_bytes(b"")
+    assert not usability.has_current_model(inst, st, tmp_path)
+    model.save(path)
+    read = []
+    real = np.lib.npyio.NpzFile.__getitem__
+
+    def getitem(self, key):
+        read.append(key)
+        return real(self, key)
+
+    monkeypatch.setattr(np.lib.npyio.NpzFile, "__getitem__", getitem)
+    stamp = UsabilityModel.read_stamp(path)
+    assert sorted(read) == ["code_version", "instrument_hash", "settings_hash"]
+    assert stamp == {k: getattr(model, k) for k in stamp}
+    assert usability.has_current_model(inst, st, tmp_path)
+    assert usability.has_current_model(inst, st, tmp_path) == (
+        usability.cached_model(inst, st, tmp_path) is not None
+    )
+    # another instrument's key: not current
+    other = Instrument.load("planck-hfi-2003-nominal")
+    model.save(usability.model_path(other, st, tmp_path))
+    assert not usability.has_current_model(other, st, tmp_path)
+    with pytest.raises(InputError, match="missing"):
+        np.savez(tmp_path / "x.npz", snr=np.ones(2))
+        UsabilityModel.read_stamp(tmp_path / "x.npz")
 
 
 def test_default_cache_dir_honours_env(inst, tmp_path, monkeypatch):
