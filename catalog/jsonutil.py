@@ -7,11 +7,15 @@ CLI's ``--json`` output, so that all of them encode the same way.
 from __future__ import annotations
 
 import json
-
-import numpy as np
+import sys
 
 
 def _default(o):
+    # numpy is looked up, not imported: a numpy value can only come from a process that
+    # has imported it, and `pointcal --help` (which prints through here) need not
+    np = sys.modules.get("numpy")
+    if np is None:
+        return str(o)
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, np.floating):

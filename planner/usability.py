@@ -18,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from catalog.errors import InputError
+from planner._warnings import CacheNotWritten
 from planner.usability_model import FORMAT_VERSION, OutsideGridError, UsabilityModel
 
 __all__ = [
+    "CacheNotWritten",
     "FORMAT_VERSION",
     "MAX_EXTRA_NODES",
     "OutsideGridError",
@@ -334,10 +336,6 @@ def get_or_build(instrument, settings=None, *, cache_dir=None, progress=None) ->
             stacklevel=2,
         )
     return model
-
-
-class CacheNotWritten(UserWarning):
-    """The usability model could not be put in the cache (the run goes on without)."""
 
 
 def store_model(model: UsabilityModel, instrument, settings=None, cache_dir=None) -> Path:

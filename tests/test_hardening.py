@@ -955,6 +955,26 @@ def test_console_script_is_the_light_entry():
     assert meta["project"]["scripts"]["pointcal"] == "planner.cli.entry:main"
 
 
+def test_console_script_help_imports_no_numpy():
+    # `pointcal --help` (and the import before any command) loaded numpy (~0.2 s of CPU)
+    # for a JSON helper, the CLI's scalar checks and a warning class: none needs it now
+    import subprocess
+    import sys
+
+    heavy = ("numpy", "pandas", "scipy", "astropy", "matplotlib", "pyarrow")
+    code = (
+        "import atexit, sys\n"
+        f"atexit.register(lambda: print([m for m in {heavy!r} if m in sys.modules]))\n"
+        "sys.argv = ['pointcal', '--help']\n"
+        "from planner.cli.entry import main\n"
+        "sys.exit(main())\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "Usage" in proc.stdout and "plan" in proc.stdout
+    assert proc.stdout.strip().splitlines()[-1] == "[]"
+
+
 @pytest.mark.parametrize("argv", [["simulate"], ["catalog", "build", "--sky", "synthetic"]])
 def test_a_budget_no_size_fits_asks_for_a_larger_budget_not_a_zero_option(tmp_path, capsys, argv):
     # "expected --mc <= 0" / "--realisations <= 0" is no advice

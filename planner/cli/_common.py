@@ -1,12 +1,16 @@
-"""Shared pieces of the CLI: consoles, JSON output, progress bars, list parsing."""
+"""Shared pieces of the CLI: consoles, JSON output, progress bars, list parsing.
+
+No numpy here (its few numbers are scalars, for :mod:`math`): every command module, and
+so `pointcal --help`, imports this one.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterator
 from decimal import Decimal
 
-import numpy as np
 from rich.console import Console
 from rich.progress import (
     BarColumn,
@@ -77,9 +81,9 @@ def parse_float_list(text: str, name: str) -> list[float]:
                 if len(parts) != 3 or parts[2] <= 0 or parts[1] < parts[0]:
                     raise ValueError
                 a, b, step = parts
-                if not all(np.isfinite(parts)):
+                if not all(math.isfinite(x) for x in parts):
                     raise ValueError
-                n = int(np.floor((b - a) / step + 1e-9)) + 1
+                n = math.floor((b - a) / step + 1e-9) + 1
                 if n > MAX_LIST_VALUES:
                     too_many = n
                     raise ValueError
@@ -89,7 +93,7 @@ def parse_float_list(text: str, name: str) -> list[float]:
                 values.extend(float(a_dec + i * step_dec) for i in range(n))
             else:
                 values.append(float(item))
-                if not np.isfinite(values[-1]):
+                if not math.isfinite(values[-1]):
                     raise ValueError
         except ValueError:
             if too_many:
@@ -168,7 +172,7 @@ def check_number(
         + ", "
         + ("inf)" if hi is None else f"{hi:g}" + (")" if hi_open else "]"))
     )
-    bad = not np.isfinite(x)
+    bad = not math.isfinite(x)
     bad = bad or (lo is not None and (x <= lo if lo_open else x < lo))
     bad = bad or (hi is not None and (x >= hi if hi_open else x > hi))
     if bad:

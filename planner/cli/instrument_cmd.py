@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import typer
 
 from planner.cli._common import parse_float_list, print_json
@@ -24,6 +23,8 @@ def instrument_summary(inst, rho_deg) -> dict:
     Detectors with cross-scan ``u`` / in-scan ``v`` offsets from the FRP (arcmin), FWHM,
     ``NS_sep``, noise and the row's cross-scan extent (centre to centre) per roll angle.
     """
+    import numpy as np  # here, not at the top: `pointcal --help` imports this module
+
     rho = np.asarray(rho_deg, dtype=float)
     extent = inst.row_extent_arcmin(rho)
     y = inst.cross_scan_rad(np.radians(rho)) / (math.pi / 180 / 60)

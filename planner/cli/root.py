@@ -213,7 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with warnings.catch_warnings():
             # the library's own notes (a cache it could not write) as one plain line
-            from planner.usability import CacheNotWritten
+            # (from the module that defines it: planner.usability would import numpy
+            # before `--help` needs anything)
+            from planner._warnings import CacheNotWritten
 
             # (shown as a note even under PYTHONWARNINGS=error: it is not a failure)
             warnings.simplefilter("always", CacheNotWritten)
