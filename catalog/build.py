@@ -73,7 +73,8 @@ def add_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     """Add ``elon_deg, elat_deg, glon_deg, glat_deg`` from J2000 ``ra_deg, dec_deg``.
 
     Vectorised astropy transforms from FK5 (J2000): galactic, and ecliptic in
-    ``BarycentricTrueEcliptic`` (equinox J2000).
+    ``BarycentricTrueEcliptic`` (equinox J2000). ``df`` is a DataFrame or an astropy Table
+    (converted); the result is a DataFrame.
 
     Examples
     --------
@@ -85,6 +86,15 @@ def add_coordinates(df: pd.DataFrame) -> pd.DataFrame:
     import astropy.units as u
     from astropy.coordinates import FK5, BarycentricTrueEcliptic, SkyCoord
 
+    from catalog.checks import as_frame
+
+    df = as_frame(df, "add_coordinates(df)", path_ok=False)
+    missing = [c for c in ("ra_deg", "dec_deg") if c not in df.columns]
+    if missing:
+        raise InputError(
+            f"add_coordinates: missing column(s) {', '.join(missing)}; expected J2000 "
+            "positions ra_deg, dec_deg (degrees)"
+        )
     ra = pd.to_numeric(df["ra_deg"], errors="coerce").to_numpy(float)
     dec = pd.to_numeric(df["dec_deg"], errors="coerce").to_numpy(float)
     bad = ~(np.isfinite(ra) & np.isfinite(dec) & (np.abs(dec) <= 90.0))
@@ -170,6 +180,8 @@ def sed_provenance(sed: str) -> dict:
     >>> sed_provenance("paper")["galaxies"]["model"]
     'paper'
     """
+    if sed not in SED_MODELS:
+        raise InputError(f"sed: got {sed!r}; expected {' or '.join(SED_MODELS)}")
     galactic = {"model": "greybody", "beta": 2.3, "solve": "exact from S60/S100"}
     if sed == "paper":
         galaxies = {

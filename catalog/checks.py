@@ -171,8 +171,53 @@ def normalised_classes(values, where: str) -> np.ndarray:
     return s.to_numpy(dtype=object)
 
 
-def as_frame(table, name: str = "catalog") -> pd.DataFrame:
+def check_path(value, name: str, *, allow_none: bool = False) -> Path | None:
+    """``value`` as a :class:`~pathlib.Path` (a str or an ``os.PathLike``).
+
+    Parameters
+    ----------
+    value : str, os.PathLike or None
+        The argument to check.
+    name : str
+        The parameter's name, for the message.
+    allow_none : bool
+        Return None for None instead of refusing it.
+
+    Raises
+    ------
+    InputError
+        For anything else (or an empty string), naming ``name`` and what was expected.
+
+    Examples
+    --------
+    >>> check_path("catalogs", "out_dir")
+    PosixPath('catalogs')
+    """
+    if value is None and allow_none:
+        return None
+    if isinstance(value, str | os.PathLike):
+        try:
+            p = Path(value)
+        except TypeError:  # an os.PathLike whose path is bytes
+            p = None
+        if p is not None and str(value).strip():
+            return p
+    expected = "a file or folder path (str or os.PathLike)" + (" or None" if allow_none else "")
+    raise InputError(f"{name}: got {value!r}; expected {expected}")
+
+
+def as_frame(table, name: str = "catalog", *, path_ok: bool | None = None) -> pd.DataFrame:
     """A pandas DataFrame of ``table``: a DataFrame as it is, an astropy Table converted.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame or astropy.table.Table
+        The table.
+    name : str
+        The argument's name, for the message.
+    path_ok : bool, optional
+        Whether the caller also takes a file path (said in the message); None: the message
+        says "where one is accepted".
 
     Raises
     ------
@@ -188,9 +233,10 @@ def as_frame(table, name: str = "catalog") -> pd.DataFrame:
         for k, v in _pointcal_marks(meta).items():
             df.attrs.setdefault(k, v)
         return df
+    also = {None: " (or a file path where one is accepted)", True: " or a file path", False: ""}
     raise InputError(
-        f"{name}: got {type(table).__name__}; expected a pandas DataFrame or an astropy Table "
-        "(or a file path where one is accepted)"
+        f"{name}: got {type(table).__name__}; expected a pandas DataFrame or an astropy Table"
+        + also[path_ok]
     )
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -19,8 +20,39 @@ def _num(x):
     return int(xf) if xf.is_integer() else xf
 
 
+def _snrs(snrs) -> list[float]:
+    """The SNR thresholds as floats (one SNR is a list of one); InputError naming ``snrs``."""
+    bad = InputError(f"snrs: got {snrs!r}; expected positive numbers (SNR thresholds)")
+    if isinstance(snrs, str | bytes | Mapping):
+        raise bad
+    try:
+        out = [float(s) for s in np.atleast_1d(np.asarray(snrs, dtype=object))]
+    except (TypeError, ValueError):
+        raise bad from None
+    if not out or any(not np.isfinite(s) or s <= 0 for s in out):
+        raise bad
+    return out
+
+
+def _noise(noise_jy) -> dict[int, float]:
+    """``{channel GHz: noise Jy}``; InputError naming ``noise_jy``."""
+    bad = InputError(
+        f"noise_jy: got {noise_jy!r}; expected a mapping of channel (GHz) to a positive "
+        "binned-ring noise (Jy), e.g. {353: 0.154, 545: 0.251, 857: 0.284}"
+    )
+    if not isinstance(noise_jy, Mapping) or not noise_jy:
+        raise bad
+    try:
+        noise = {int(k): float(v) for k, v in noise_jy.items()}
+    except (TypeError, ValueError):
+        raise bad from None
+    if any(not np.isfinite(v) or v <= 0 for v in noise.values()):
+        raise bad
+    return noise
+
+
 def counts_table(
-    cat_df: pd.DataFrame,
+    cat_df: pd.DataFrame | str | os.PathLike,
     *,
     snrs: Sequence[float] = DEFAULT_SNRS,
     noise_jy: Mapping[int, float] = HFI_RING_NOISE_JY,
@@ -34,12 +66,15 @@ def counts_table(
 
     Parameters
     ----------
-    cat_df : pandas.DataFrame
-        Catalogue with ``class`` and ``s353_jy``/``s545_jy``/``s857_jy``.
-    snrs : sequence of float
-        SNR thresholds.
+    cat_df : pandas.DataFrame, astropy.table.Table or path
+        Catalogue with ``class`` and ``s353_jy``/``s545_jy``/``s857_jy``; a path is read
+        with :func:`catalog.export.read_catalog` and its values checked
+        (:func:`catalog.checks.check_calibrator_values`), as ``pointcal catalog counts
+        FILE`` does.
+    snrs : number or sequence of numbers
+        SNR thresholds (positive).
     noise_jy : mapping
-        Binned-ring noise per channel (GHz -> Jy).
+        Binned-ring noise per channel (GHz -> Jy, positive).
 
     Returns
     -------
@@ -56,13 +91,21 @@ def counts_table(
     >>> [(x["freq_ghz"], x["n_galactic"]) for x in r]
     [(353, 0), (545, 0), (857, 1)]
     """
-    from catalog.checks import as_frame, normalised_classes
+    from catalog.checks import as_frame, check_calibrator_values, normalised_classes
 
-    cat_df = as_frame(cat_df, "counts_table")
-    where = str(cat_df.attrs.get("path") or "counts")
+    if isinstance(cat_df, str | os.PathLike):
+        from catalog.export import read_catalog
+
+        path = str(cat_df)
+        cat_df = read_catalog(cat_df)
+        check_calibrator_values(cat_df, path)  # an unknown class would be counted nowhere
+        where = path
+    else:
+        cat_df = as_frame(cat_df, "counts_table(cat_df)", path_ok=True)
+        where = str(cat_df.attrs.get("path") or "counts")
     if "class" not in cat_df.columns:
         raise InputError(f"{where}: catalogue has no 'class' column; expected a pointcal catalogue")
-    noise = {int(k): float(v) for k, v in noise_jy.items()}
+    noise = _noise(noise_jy)
     freqs = sorted(noise)
     missing = [f"s{f}_jy" for f in freqs if f"s{f}_jy" not in cat_df.columns]
     if missing:
@@ -70,9 +113,7 @@ def counts_table(
             f"{where}: catalogue lacks predicted-flux column(s) {', '.join(missing)}; "
             "expected a catalogue written by 'pointcal catalog build'"
         )
-    snr_list = [float(s) for s in np.atleast_1d(snrs)]  # (one SNR is a list of one)
-    if not snr_list or any(not np.isfinite(s) or s <= 0 for s in snr_list):
-        raise InputError(f"counts: snrs {list(snrs)!r}; expected positive numbers")
+    snr_list = _snrs(snrs)
     df = cat_df
     if "selected" in df.columns:
         df = df[df["selected"].astype(bool).to_numpy()]

@@ -92,6 +92,7 @@ for _f in (353, 545, 857):
 
 def column_unit(col: str) -> str | None:
     """Physical unit of a catalogue column (None when dimensionless or a label)."""
+    col = str(col)
     if col.endswith("_deg"):
         return "deg"
     if col.startswith(("fnu_", "e_fnu_")) or col.endswith("_jy"):
@@ -110,6 +111,7 @@ def column_units(columns: Iterable[str]) -> dict[str, str]:
 
 def provenance_line(provenance: Mapping) -> str:
     """One human line: where the sources came from, ``SYNTHETIC SKY`` when synthetic."""
+    _check_provenance(provenance)
     sky = str(provenance.get("sky", "unknown"))
     src = provenance.get("psc_source", "")
     if sky == "synthetic":
@@ -275,29 +277,56 @@ def _write_csv(df, path, provenance):
 _WRITERS = {"fits": _write_fits, "parquet": _write_parquet, "csv": _write_csv, "vot": _write_vot}
 
 
+def _check_provenance(provenance, name: str = "provenance") -> None:
+    if not isinstance(provenance, Mapping):
+        raise InputError(
+            f"{name}: got {type(provenance).__name__}; expected a mapping (dict) such as "
+            "{'sky': 'synthetic', 'psc_source': ...}"
+        )
+
+
+def _formats_list(formats) -> list[str]:
+    """``formats`` as a list of names: one name (a str) is a list of one."""
+    if isinstance(formats, str):
+        formats = [formats]
+    try:
+        formats = list(formats)
+    except TypeError:
+        raise InputError(
+            f"formats: got {formats!r}; expected a format name or names from {list(FORMATS)}"
+        ) from None
+    unknown = [f for f in formats if not isinstance(f, str) or f not in FORMATS]
+    if unknown:
+        raise InputError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
+    return list(dict.fromkeys(formats))  # each once
+
+
 def write_catalog(
     df: pd.DataFrame,
     out_dir: str | os.PathLike,
     *,
-    provenance: Mapping,
+    provenance: Mapping | None = None,
     flagged: pd.DataFrame | None = None,
-    formats: Iterable[str] = tuple(FORMATS),
+    formats: str | Iterable[str] = tuple(FORMATS),
 ) -> dict[str, Path]:
     """Write ``calibrators.{fits,parquet,csv,vot}`` (and ``psc_flagged.parquet``) atomically.
 
     Parameters
     ----------
-    df : pandas.DataFrame
-        The catalogue (selected sources).
+    df : pandas.DataFrame or astropy.table.Table
+        The catalogue (selected sources); a Table is converted
+        (:func:`catalog.checks.as_frame`, which keeps pointcal's marks).
     out_dir : path
-        Output folder (created if needed).
-    provenance : mapping
+        Output folder (created if needed; removed again when the write fails).
+    provenance : mapping, optional
         At least ``sky`` ("iras" | "synthetic" | "local") and ``psc_source``; recorded in
-        every file.
-    flagged : pandas.DataFrame, optional
+        every file. Default: the provenance ``df`` carries (``df.attrs["provenance"]``, as
+        :func:`read_catalog` and :func:`catalog.build.build_catalog` set it); an error when
+        it carries none.
+    flagged : pandas.DataFrame or astropy.table.Table, optional
         The whole input with every flag; written as ``psc_flagged.parquet`` when given.
-    formats : iterable of str
-        Subset of ``fits, parquet, csv, vot``.
+    formats : str or iterable of str
+        One of ``fits, parquet, csv, vot``, or several.
 
     Returns
     -------
@@ -306,6 +335,8 @@ def write_catalog(
 
     Raises
     ------
+    InputError
+        A bad argument (named), before anything is created.
     OutputError
         When the folder cannot be created/written or a file cannot be written; then no new
         file is left behind (every file is renamed into place only after all succeed).
@@ -314,11 +345,29 @@ def write_catalog(
     --------
     >>> paths = write_catalog(cat, "catalogs", provenance={"sky": "synthetic"})  # doctest: +SKIP
     """
-    formats = list(formats)
-    unknown = [f for f in formats if f not in FORMATS]
-    if unknown:
-        raise InputError(f"formats: unknown {unknown}; expected some of {list(FORMATS)}")
-    out = ensure_writable_dir(out_dir)
+    from catalog.atomic import _missing_ancestors
+    from catalog.checks import as_frame, check_path
+
+    df = as_frame(df, "write_catalog(df)", path_ok=False)
+    if flagged is not None:
+        flagged = as_frame(flagged, "write_catalog(flagged)", path_ok=False)
+    if provenance is None:
+        provenance = df.attrs.get("provenance")
+        if provenance is None:
+            raise InputError(
+                "provenance: got None and df carries none (df.attrs['provenance']); expected "
+                "a mapping such as {'sky': 'synthetic', 'psc_source': ...}: every file "
+                "records where its sources came from"
+            )
+    _check_provenance(provenance)
+    formats = _formats_list(formats)
+    if not formats and flagged is None:
+        raise InputError(
+            f"formats: got none and no flagged table; expected at least one of {list(FORMATS)}"
+        )
+    out_path = check_path(out_dir, "out_dir")
+    created = _missing_ancestors(out_path)
+    out = ensure_writable_dir(out_path)
     targets: dict[str, Path] = {f: out / f"{CATALOG_STEM}{FORMATS[f]}" for f in formats}
     if flagged is not None:
         targets["flagged"] = out / FLAGGED_NAME
@@ -330,11 +379,17 @@ def write_catalog(
                     _write_parquet(flagged, tmp, provenance)
                 else:
                     _WRITERS[k](df, tmp, provenance)
-    except OSError as exc:
-        raise OutputError(
-            f"output folder {out}: cannot write the catalogue ({exc.strerror or exc}); "
-            "no file was written"
-        ) from None
+    except BaseException as exc:
+        # the folders this call made, left empty, go too (deepest first)
+        for d in created:
+            with contextlib.suppress(OSError):
+                d.rmdir()
+        if isinstance(exc, OSError):
+            raise OutputError(
+                f"output folder {out}: cannot write the catalogue ({exc.strerror or exc}); "
+                "no file was written"
+            ) from None
+        raise
     return targets
 
 
@@ -359,7 +414,9 @@ def _attrs_from_prov(df: pd.DataFrame, prov: dict) -> pd.DataFrame:
 
 def read_provenance(path: str | os.PathLike) -> dict | None:
     """Provenance recorded in a pointcal output file, or None when it has none."""
-    p = Path(path)
+    from catalog.checks import check_path
+
+    p = check_path(path, "path")
     suf = p.suffix.lower()
     try:
         if suf == ".parquet":
@@ -431,7 +488,9 @@ def read_catalog(path: str | os.PathLike) -> pd.DataFrame:
     --------
     >>> cat = read_catalog("catalogs/calibrators.parquet")  # doctest: +SKIP
     """
-    p = Path(path)
+    from catalog.checks import check_path
+
+    p = check_path(path, "path")
     if p.is_dir():
         raise InputError(
             f"{p}: is a folder; expected a catalogue file written by 'pointcal catalog build' "

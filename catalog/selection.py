@@ -58,14 +58,20 @@ def apply_cuts(df: pd.DataFrame) -> pd.DataFrame:
 
     Parameters
     ----------
-    df : pandas.DataFrame
-        Normalised PSC table (needs ``fnu_60, fnu_100, q_60, q_100, cc_60, cc_100``).
+    df : pandas.DataFrame or astropy.table.Table
+        Normalised PSC table (needs ``fnu_60, fnu_100, q_60, q_100, cc_60, cc_100``); a
+        Table is converted (:func:`catalog.checks.as_frame`).
 
     Returns
     -------
     pandas.DataFrame
         A copy of ``df`` (same index, attrs kept) with ``cut_cc60, cut_cc100, cut_limits,
         cut_colour`` (True = passes) and ``selected`` (all pass).
+
+    Raises
+    ------
+    InputError
+        ``df`` is neither a DataFrame nor a Table, or lacks a needed column.
 
     Examples
     --------
@@ -74,6 +80,9 @@ def apply_cuts(df: pd.DataFrame) -> pd.DataFrame:
     >>> bool(apply_cuts(pd.DataFrame([row]))["selected"].iloc[0])
     True
     """
+    from catalog.checks import as_frame
+
+    df = as_frame(df, "apply_cuts(df)", path_ok=False)
     _require(df, ("fnu_60", "fnu_100", "q_60", "q_100", "cc_60", "cc_100"), "apply_cuts")
     out = df.copy()
     cc60 = _grade(df, "cc_60")
@@ -100,7 +109,11 @@ def stellar_mask(df: pd.DataFrame) -> np.ndarray:
 
     The cuts use the fluxes as quoted (upper limits included, as in the original study);
     a row with a non-positive or missing flux in any band is not a control star.
+    ``df`` is a DataFrame or an astropy Table.
     """
+    from catalog.checks import as_frame
+
+    df = as_frame(df, "stellar_mask(df)", path_ok=False)
     _require(df, ("fnu_12", "fnu_25", "fnu_60", "fnu_100"), "stellar_controls")
     with np.errstate(invalid="ignore"):
         m = (
@@ -117,7 +130,7 @@ def stellar_controls(df: pd.DataFrame) -> dict:
 
     Parameters
     ----------
-    df : pandas.DataFrame
+    df : pandas.DataFrame or astropy.table.Table
         A PSC table (all rows: the calibrator cuts remove the stars, so run this on the
         whole input or on ``psc_flagged.parquet``, not on ``calibrators.*``).
 
@@ -136,7 +149,7 @@ def stellar_controls(df: pd.DataFrame) -> dict:
     """
     from catalog.checks import as_frame
 
-    df = as_frame(df, "stellar_controls")
+    df = as_frame(df, "stellar_controls(df)", path_ok=False)
     _require(df, ("cc_60", "cc_100"), "stellar_controls")
     m = stellar_mask(df)
     result: dict = {"count": int(m.sum())}

@@ -226,14 +226,10 @@ def counts_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print JSON on stdout only."),
 ) -> None:
     """N(>= S) of galactic and extragalactic calibrators at SNR 10-400 per channel."""
-    from catalog.checks import check_calibrator_values
     from catalog.counts import counts_table
-    from catalog.export import read_catalog
     from planner.cli._common import err_console, out_console, print_json
 
-    df = read_catalog(catalog)
-    check_calibrator_values(df, str(catalog))  # an unknown class would be counted nowhere
-    res = counts_table(df)
+    res = counts_table(catalog)  # reads the file and checks its values
     if res["sky"] == "synthetic":
         err_console.print("[bold yellow]SYNTHETIC SKY[/] — not the real IRAS PSC")
     if json_out:

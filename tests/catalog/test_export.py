@@ -173,7 +173,8 @@ def test_failure_midway_leaves_no_file(tmp_path, monkeypatch):
     out = tmp_path / "out"
     with pytest.raises(OutputError, match="No space left"):
         write_catalog(cat(), out, provenance=PROV_SYN)
-    assert list(out.iterdir()) == []  # fits/parquet/csv were written but never renamed in
+    # fits/parquet/csv were written but never renamed in, and the folder the call made is gone
+    assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
 def test_read_rejects_non_pointcal_files(tmp_path):

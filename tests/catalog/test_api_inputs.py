@@ -1,0 +1,165 @@
+"""The catalogue's Python functions at their edge: astropy Tables and paths accepted where
+a DataFrame is, bad arguments refused naming the Python parameter, nothing half-written."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from astropy.table import Table
+
+from catalog import build, counts, export, selection
+from catalog.errors import InputError
+from catalog.export import read_catalog, write_catalog
+
+
+@pytest.fixture(scope="module")
+def small():
+    """A small synthetic build in memory (its catalogue and flagged table)."""
+    return build.build_catalog(sky="synthetic", out_dir=None, n_rows=3000, n_mc=20, seed=7)
+
+
+# ---------------------------------------------------------------- astropy Tables, paths
+def test_apply_cuts_takes_an_astropy_table(small):
+    psc = small.flagged.drop(columns=[*selection.CUT_COLUMNS, "selected"])
+    ref = selection.apply_cuts(psc)
+    got = selection.apply_cuts(Table.from_pandas(psc))
+    assert isinstance(got, pd.DataFrame) and got["selected"].sum() == len(small.catalog) > 0
+    for c in (*selection.CUT_COLUMNS, "selected"):
+        np.testing.assert_array_equal(got[c].to_numpy(), ref[c].to_numpy())
+
+
+def test_write_catalog_takes_an_astropy_table(small, tmp_path):
+    table = Table.from_pandas(small.catalog)
+    paths = write_catalog(
+        table,
+        tmp_path / "out",
+        provenance=small.provenance,
+        flagged=Table.from_pandas(small.flagged),
+    )
+    assert set(paths) == {*export.FORMATS, "flagged"}
+    for fmt in export.FORMATS:
+        back = read_catalog(paths[fmt])
+        assert back.attrs["sky"] == "synthetic" and len(back) == len(small.catalog)
+        np.testing.assert_array_equal(back["name"], small.catalog["name"])
+        np.testing.assert_allclose(back["s857_jy"], small.catalog["s857_jy"], equal_nan=True)
+    assert len(read_catalog(paths["flagged"])) == len(small.flagged)
+
+
+def test_write_catalog_provenance_none_takes_the_frames_own(small, tmp_path):
+    # a catalogue read back carries its provenance: writing it again keeps it
+    first = write_catalog(small.catalog, tmp_path / "a", provenance=small.provenance)
+    again = read_catalog(first["parquet"])
+    paths = write_catalog(again, tmp_path / "b", provenance=None, formats="parquet")
+    prov = read_catalog(paths["parquet"]).attrs["provenance"]
+    assert prov["psc_source"] == small.provenance["psc_source"]
+    bare = small.catalog.copy()
+    bare.attrs = {}
+    with pytest.raises(InputError, match=r"provenance: got None and df carries none"):
+        write_catalog(bare, tmp_path / "c", provenance=None)
+    assert not (tmp_path / "c").exists()
+
+
+def test_write_catalog_takes_one_format_name_as_a_string(small, tmp_path):
+    paths = write_catalog(small.catalog, tmp_path / "o", formats="csv", provenance={})
+    assert list(paths) == ["csv"]
+    assert sorted(p.name for p in (tmp_path / "o").iterdir()) == ["calibrators.csv"]
+    with pytest.raises(InputError, match=r"formats: unknown \['csvx'\]"):
+        write_catalog(small.catalog, tmp_path / "p", formats="csvx", provenance={})
+    assert not (tmp_path / "p").exists()
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        ({"df": "calibrators.csv"}, "write_catalog(df): got str"),
+        ({"flagged": [1, 2]}, "write_catalog(flagged): got list"),
+        ({"provenance": "synthetic"}, "provenance: got str; expected a mapping"),
+        ({"formats": 5}, "formats: got 5"),
+        ({"formats": []}, "formats: got none"),
+        ({"out_dir": None}, "out_dir: got None"),
+    ],
+)
+def test_write_catalog_refuses_bad_arguments_before_making_the_folder(small, tmp_path, kw, needle):
+    args = {"df": small.catalog, "out_dir": tmp_path / "new" / "out", "provenance": {}} | kw
+    with pytest.raises(InputError) as e:
+        write_catalog(args.pop("df"), args.pop("out_dir"), **args)
+    assert needle in str(e.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_write_leaves_no_empty_folder(small, tmp_path, monkeypatch):
+    def broken(df, path, provenance):
+        raise RuntimeError("writer broke (test)")
+
+    monkeypatch.setitem(export._WRITERS, "vot", broken)
+    with pytest.raises(RuntimeError, match="writer broke"):
+        write_catalog(small.catalog, tmp_path / "new" / "out", provenance={})
+    assert list(tmp_path.iterdir()) == []
+    # a folder that was there before stays (and holds nothing new)
+    (tmp_path / "kept").mkdir()
+    with pytest.raises(RuntimeError):
+        write_catalog(small.catalog, tmp_path / "kept", provenance={})
+    assert (tmp_path / "kept").is_dir() and list((tmp_path / "kept").iterdir()) == []
+
+
+def test_counts_table_takes_a_path_as_the_cli_does(small, tmp_path):
+    paths = write_catalog(small.catalog, tmp_path, provenance=small.provenance)
+    ref = counts.counts_table(small.catalog)
+    for fmt in ("parquet", "csv"):
+        got = counts.counts_table(paths[fmt])
+        assert got["rows"] == ref["rows"] and got["sky"] == "synthetic"
+        assert counts.counts_table(str(paths[fmt]))["rows"] == ref["rows"]
+    # the path's values are checked as `pointcal catalog counts FILE` checks them
+    bad = small.catalog.copy()
+    bad.loc[1, "class"] = "star"
+    p = write_catalog(bad, tmp_path / "bad", provenance=small.provenance, formats="parquet")
+    with pytest.raises(InputError, match=r"calibrators.parquet: row 2, column class: 'star'"):
+        counts.counts_table(p["parquet"])
+    with pytest.raises(InputError, match="no such file"):
+        counts.counts_table(tmp_path / "missing.parquet")
+
+
+@pytest.mark.parametrize(
+    "kw, needle",
+    [
+        ({"cat_df": None}, "counts_table(cat_df): got NoneType"),
+        ({"snrs": "abc"}, "snrs: got 'abc'"),
+        ({"snrs": [10, "x"]}, "snrs: got [10, 'x']"),
+        ({"noise_jy": [0.1, 0.2]}, "noise_jy: got [0.1, 0.2]"),
+        ({"noise_jy": {353: "x"}}, "noise_jy: got {353: 'x'}"),
+        ({"noise_jy": {353: -1.0}}, "noise_jy: got {353: -1.0}"),
+    ],
+)
+def test_counts_table_names_its_bad_parameter(small, kw, needle):
+    args = {"cat_df": small.catalog} | kw
+    with pytest.raises(InputError) as e:
+        counts.counts_table(args.pop("cat_df"), **args)
+    assert needle in str(e.value)
+
+
+def test_add_coordinates_takes_a_table_and_names_missing_columns(small):
+    pos = small.catalog[["name", "ra_deg", "dec_deg"]]
+    got = build.add_coordinates(Table.from_pandas(pos))
+    np.testing.assert_allclose(got["glon_deg"], small.catalog["glon_deg"], rtol=0, atol=1e-9)
+    with pytest.raises(InputError, match="add_coordinates: missing column.*dec_deg"):
+        build.add_coordinates(pos.drop(columns=["dec_deg"]))
+    with pytest.raises(InputError, match=r"add_coordinates\(df\): got str"):
+        build.add_coordinates("psc.csv")
+
+
+@pytest.mark.parametrize(
+    "call, needle",
+    [
+        (lambda: selection.apply_cuts("psc.csv"), "apply_cuts(df): got str"),
+        (lambda: selection.stellar_mask(None), "stellar_mask(df): got NoneType"),
+        (lambda: read_catalog(None), "path: got None"),
+        (lambda: export.read_provenance(5), "path: got 5"),
+        (lambda: export.provenance_line(None), "provenance: got NoneType"),
+        (lambda: build.sed_provenance("magic"), "sed: got 'magic'"),
+    ],
+)
+def test_other_public_functions_refuse_clearly(call, needle):
+    with pytest.raises(InputError) as e:
+        call()
+    assert needle in str(e.value)
