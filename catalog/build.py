@@ -283,12 +283,19 @@ def build_catalog(
     >>> res = build_catalog(sky="synthetic", out_dir=None, n_mc=20)  # doctest: +SKIP
     >>> res.summary["selected"]  # doctest: +SKIP
     """
+    from catalog.checks import check_path
+
     if sky not in ("auto", "iras", "synthetic"):
-        raise InputError(f"--sky: got {sky!r}; expected auto, iras or synthetic")
+        raise InputError(f"sky: got {sky!r}; expected 'auto', 'iras' or 'synthetic'")
     if sed not in SED_MODELS:
-        raise InputError(f"--sed: got {sed!r}; expected {' or '.join(SED_MODELS)}")
+        raise InputError(f"sed: got {sed!r}; expected {' or '.join(map(repr, SED_MODELS))}")
     if not _whole(n_mc) or int(n_mc) < 1:
-        raise InputError(f"--mc: got {n_mc!r}; expected a positive number of Monte Carlo draws")
+        raise InputError(
+            f"n_mc: got {n_mc!r}; expected a positive whole number of Monte Carlo draws"
+        )
+    psc = check_path(psc, "psc", allow_none=True)
+    pscz = check_path(pscz, "pscz", allow_none=True)
+    out_dir = check_path(out_dir, "out_dir", allow_none=True)
     if not _whole(seed) or not 0 <= int(seed) < 2**63:
         raise InputError(f"seed: got {seed!r}; expected a whole number in [0, 2**63)")
     if not isinstance(band, bool | np.bool_):
@@ -370,7 +377,7 @@ def build_catalog(
     sel_idx = np.nonzero(sel)[0]
     from catalog.resources import check_flux_mc
 
-    check_flux_mc(sel_idx.size, int(n_mc))
+    check_flux_mc(sel_idx.size, int(n_mc), option="n_mc (--mc)")
     pred = _predict_fluxes(df.iloc[sel_idx], int(n_mc), int(seed), bool(band), sed=sed)
     if len(pred) != sel_idx.size:
         raise RuntimeError("predict_fluxes returned a frame of the wrong length")

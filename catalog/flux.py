@@ -417,9 +417,17 @@ def predict_fluxes(
     df = as_frame(df, "predict_fluxes")
     _check_input(df)
     if sed_model not in SED_CHOICES:
-        raise InputError(f"--sed: got {sed_model!r}; expected {' or '.join(SED_CHOICES)}")
-    if int(n_mc) < 0:
-        raise InputError(f"n_mc: got {n_mc}; expected an integer >= 0")
+        raise InputError(
+            f"sed_model: got {sed_model!r}; expected {' or '.join(map(repr, SED_CHOICES))}"
+        )
+    if (
+        isinstance(n_mc, bool | np.bool_)
+        or not isinstance(n_mc, int | np.integer | float | np.floating)
+        or not np.isfinite(n_mc)
+        or int(n_mc) != n_mc
+        or n_mc < 0
+    ):
+        raise InputError(f"n_mc: got {n_mc!r}; expected a whole number >= 0")
     n_mc = int(n_mc)
     n = len(df)
     s25, s60, s100 = (_col(df, f"fnu_{b}") for b in (25, 60, 100))

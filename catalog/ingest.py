@@ -165,14 +165,14 @@ def resolve_inputs(
     'synthetic'
     """
     if sky not in ("auto", "iras", "synthetic"):
-        raise InputError(f"--sky: {sky!r} is not a sky (expected auto, iras or synthetic)")
+        raise InputError(f"sky: got {sky!r}; expected 'auto', 'iras' or 'synthetic'")
     warning = None
     generated = False  # the synthetic sky made here (not a file labelled synthetic)
     psc_df = load_psc(psc) if psc is not None else None
     pscz_df = load_pscz(pscz) if pscz is not None else None
     if psc_df is not None and pscz_df is None and sky == "synthetic":
         raise InputError(
-            f"--psc {psc} with --sky synthetic: also give --pscz FILE (a synthetic PSCz "
+            f"psc={str(psc)!r} with sky='synthetic': also give pscz=FILE (a synthetic PSCz "
             "cannot classify the sources of a real PSC file)"
         )
     if sky == "iras":

@@ -321,12 +321,14 @@ def check_flux_mc(
     *,
     max_memory_gb: float | None = None,
     hint_sources: int | None = None,
+    option: str = "--mc",
 ) -> None:
     """Refuse a flux Monte Carlo of ``n_mc`` draws for ``n_sources`` that would not fit.
 
     ``hint_sources`` (default ``n_sources``): the number of sources the suggested largest
     ``--mc`` is computed for (an early check on a lower bound of ``n_sources`` suggests a
-    value that fits the real number).
+    value that fits the real number). ``option``: how the message names the number of
+    draws (the CLI's ``--mc``; a Python caller names its parameter).
 
     Raises
     ------
@@ -345,7 +347,7 @@ def check_flux_mc(
         if n_hint == n_sources
         else f"at least {int(n_sources):,} sources"
     )
-    fits = f"--mc <= {largest_fitting(per, fixed, budget):,}"
+    fits = f"{option} <= {largest_fitting(per, fixed, budget):,}"
     if n_hint != n_sources:
         fits += f" (for the up to {n_hint:,} calibrators a whole sky selects)"
     check_memory(

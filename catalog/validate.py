@@ -734,7 +734,9 @@ def run_validation(
     from catalog.atomic import ensure_writable_dir
 
     if sed_model not in SED_CHOICES:
-        raise InputError(f"--sed: got {sed_model!r}; expected {' or '.join(SED_CHOICES)}")
+        raise InputError(
+            f"sed_model: got {sed_model!r}; expected {' or '.join(map(repr, SED_CHOICES))}"
+        )
     n_stages = 3 if sed_model == "paper" else 4
 
     def tick(stage, i):

@@ -61,6 +61,14 @@ def build_cmd(
     check_choice(sed, "--sed", SED_MODELS)
     check_seed(seed)
     check_number(mc, "--mc", lo=1, integer=True)
+    if psc is not None and pscz is None and sky == "synthetic":
+        from catalog.errors import InputError
+
+        # (the library says psc=/pscz=/sky=: here the flags are named)
+        raise InputError(
+            f"--psc {psc} with --sky synthetic: also give --pscz FILE (a synthetic PSCz "
+            "cannot classify the sources of a real PSC file)"
+        )
     if psc is None:
         # A whole sky selects thousands of calibrators: refuse an absurd --mc at once
         # (the exact check, on the selected count, runs before the draws).

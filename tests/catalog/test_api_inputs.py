@@ -163,3 +163,88 @@ def test_other_public_functions_refuse_clearly(call, needle):
     with pytest.raises(InputError) as e:
         call()
     assert needle in str(e.value)
+
+
+# ---------------------------------------------------------------- parameters, not flags
+@pytest.mark.parametrize(
+    "kw, start",
+    [
+        ({"n_mc": 0}, "n_mc: got 0;"),
+        ({"n_mc": "5"}, "n_mc: got '5';"),
+        ({"sky": "Synthetic"}, "sky: got 'Synthetic';"),
+        ({"sed": "magic"}, "sed: got 'magic';"),
+        ({"psc": 123}, "psc: got 123;"),
+        ({"pscz": b"pscz.csv"}, "pscz: got b'pscz.csv';"),
+        ({"out_dir": 5}, "out_dir: got 5;"),
+    ],
+)
+def test_build_catalog_names_its_parameters_not_the_cli_flags(kw, start):
+    args = {"sky": "synthetic", "out_dir": None, "n_rows": 100} | kw
+    with pytest.raises(InputError) as e:
+        build.build_catalog(**args)
+    assert str(e.value).startswith(start) and "--" not in str(e.value)
+
+
+def test_psc_without_pscz_on_the_synthetic_sky_names_the_parameters(small, tmp_path):
+    p = tmp_path / "psc.csv"
+    bands = (12, 25, 60, 100)
+    cols = [f"{k}_{b}" for k in ("fnu", "e_fnu", "q", "cc") for b in bands]
+    small.flagged[["name", "ra_deg", "dec_deg", *cols]].head(50).to_csv(p, index=False)
+    with pytest.raises(InputError) as e:
+        build.build_catalog(sky="synthetic", psc=p, out_dir=None)
+    assert "with sky='synthetic': also give pscz=FILE" in str(e.value)
+    assert "--" not in str(e.value)
+
+
+def test_the_memory_refusal_inside_a_build_names_n_mc(monkeypatch):
+    from catalog.errors import ResourceError
+
+    monkeypatch.setenv("POINTCAL_MAX_MEMORY_GB", "0.5")
+    with pytest.raises(ResourceError, match=r"n_mc \(--mc\) <= [\d,]+"):
+        build.build_catalog(sky="synthetic", out_dir=None, n_rows=3000, n_mc=10**7)
+
+
+def test_flux_and_validation_name_sed_model_and_n_mc(small):
+    from catalog import flux, validate
+
+    rows = small.catalog.head(3)
+    for bad, start in (
+        ({"sed_model": "magic"}, "sed_model: got 'magic';"),
+        ({"n_mc": "many"}, "n_mc: got 'many';"),
+        ({"n_mc": 2.5}, "n_mc: got 2.5;"),
+        ({"n_mc": -1}, "n_mc: got -1;"),
+    ):
+        with pytest.raises(InputError) as e:
+            flux.predict_fluxes(rows, **bad)
+        assert str(e.value).startswith(start)
+    with pytest.raises(InputError, match="^sed_model: got 'magic';"):
+        validate.run_validation(sed_model="magic", download=False)
+
+
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--mc", "0"], "--mc: got 0; expected an integer in [1, inf)"),
+        (["--sky", "Synthetic"], "--sky: got 'Synthetic'; expected one of auto, iras, synthetic"),
+        (["--sed", "magic"], "--sed: got 'magic'; expected one of paper, calibrated"),
+    ],
+)
+def test_the_cli_still_names_its_flags(capsys, tmp_path, args, needle):
+    from planner.cli import main
+
+    rc = main(["catalog", "build", "--sky", "synthetic", *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2 and needle in " ".join(err.split())
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_cli_names_psc_and_pscz_flags(capsys, tmp_path):
+    from planner.cli import main
+
+    p = tmp_path / "psc.csv"
+    p.write_text("name,ra_deg,dec_deg\n")
+    rc = main(
+        ["catalog", "build", "--sky", "synthetic", "--psc", str(p), "--out", str(tmp_path / "o")]
+    )
+    err = " ".join(capsys.readouterr().err.split())
+    assert rc == 4 and f"--psc {p} with --sky synthetic: also give --pscz FILE" in err

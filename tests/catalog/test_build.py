@@ -117,9 +117,9 @@ def test_no_out_dir_writes_nothing(fakes, tmp_path, monkeypatch):
 
 
 def test_bad_parameters(fakes, tmp_path):
-    with pytest.raises(InputError, match="--sky"):
+    with pytest.raises(InputError, match="^sky: got .planck."):
         build_catalog(sky="planck", out_dir=tmp_path)
-    with pytest.raises(InputError, match="--mc"):
+    with pytest.raises(InputError, match="^n_mc: got 0"):
         build_catalog(sky="synthetic", n_mc=0, out_dir=tmp_path)
     blocker = tmp_path / "f"
     blocker.write_text("")

@@ -54,7 +54,7 @@ def test_the_smallest_skies_build(n_rows):
         ({"seed": -1}, "seed: got -1"),
         ({"seed": "abc"}, "seed: got 'abc'"),
         ({"seed": 2**70}, "seed: got"),
-        ({"n_mc": 1.5}, "--mc: got 1.5"),
+        ({"n_mc": 1.5}, "n_mc: got 1.5"),
         ({"band": "no"}, "band: got 'no'"),
         ({"progress": 5}, "progress: got 5"),
         ({"n_rows": True}, "n_rows: got True"),

@@ -51,7 +51,7 @@ def test_calibrated_build_uses_the_calibrated_model_for_galaxies_only(both):
 
 
 def test_unknown_sed_model_is_refused():
-    with pytest.raises(InputError, match="--sed: got 'magic'"):
+    with pytest.raises(InputError, match="^sed: got 'magic'"):
         build.build_catalog(sky="synthetic", out_dir=None, n_rows=100, sed="magic")
 
 

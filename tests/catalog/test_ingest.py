@@ -810,10 +810,12 @@ def test_iras_errors_propagate(vizier):
 def test_bad_sky_and_mixed_synthetic():
     with pytest.raises(InputError) as e:
         resolve_inputs("planck")
-    assert "--sky: 'planck'" in _one_line(e)
+    # a Python call: the parameters are named, not the CLI's flags
+    assert _one_line(e).startswith("sky: got 'planck'")
     with pytest.raises(InputError) as e:
         resolve_inputs("synthetic", psc=CDS_README)
-    assert "--pscz FILE" in _one_line(e)
+    assert "with sky='synthetic': also give pscz=FILE" in _one_line(e)
+    assert "--" not in _one_line(e)
 
 
 def test_psc_file_with_pscz_from_cache(vizier, small_counts):

@@ -276,7 +276,7 @@ def test_predict_fluxes_calibrated_gives_central_values_and_errors_for_s25_limit
     # the same galaxies under the 2003 model: limits are only lower bounds there
     paper = flux.predict_fluxes(df, n_mc=0)
     assert (paper["s857_jy"][lim] < out["s857_jy"][lim]).mean() > 0.9
-    with pytest.raises(InputError, match="--sed"):
+    with pytest.raises(InputError, match="^sed_model: got .black_box."):
         flux.predict_fluxes(df, sed_model="black_box")
 
 
