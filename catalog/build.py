@@ -207,6 +207,91 @@ def sed_provenance(sed: str) -> dict:
     return {"galaxies": galaxies, "galactic": galactic}
 
 
+#: SED models whose flux uncertainties come from the Monte Carlo (the calibrated galaxy
+#: model's are analytic).
+MC_SED_MODELS: tuple[str, ...] = ("greybody", "two_component")
+
+
+def flux_uncertainty_record(pred: pd.DataFrame, n_mc: int) -> dict:
+    """How the flux uncertainties ``s*_err_jy`` of a build were obtained, and which are missing.
+
+    A Monte Carlo uncertainty needs at least :data:`catalog.flux.MIN_MC_OK` draws with a
+    physical solution: with fewer draws than that in all (``n_mc < MIN_MC_OK``) none is
+    estimated; with more, a source whose draws mostly had no solution
+    (``mc_ok_frac x n_mc < MIN_MC_OK``) gets none.
+
+    Parameters
+    ----------
+    pred : pandas.DataFrame
+        A :func:`catalog.flux.predict_fluxes` frame (the selected sources).
+    n_mc : int
+        The Monte Carlo draws it was made with.
+
+    Returns
+    -------
+    dict
+        ``monte_carlo_draws`` (n_mc), ``min_valid_draws`` (MIN_MC_OK),
+        ``monte_carlo_estimated`` (False when ``n_mc < MIN_MC_OK``),
+        ``monte_carlo_sources`` (sources of the Monte Carlo models),
+        ``analytic_sources`` (the calibrated galaxy model's), ``sources_without_uncertainty``
+        (a predicted flux but a NaN uncertainty in some channel) and ``note`` (one line
+        saying what is missing and why; None when nothing is).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> pred = pd.DataFrame({"sed_model": ["greybody"], "s857_jy": [5.0],
+    ...                      "s857_err_jy": [float("nan")]})
+    >>> flux_uncertainty_record(pred, 5)["monte_carlo_estimated"]
+    False
+    """
+    from catalog.flux import MIN_MC_OK
+
+    freqs = [f for f in PLANCK_FREQS_GHZ if f"s{f}_jy" in pred.columns]
+    nan = np.full(len(pred), np.nan)
+    val = np.column_stack([pred[f"s{f}_jy"].to_numpy(float) for f in freqs] or [nan])
+    err = np.column_stack(
+        [pred[f"s{f}_err_jy"].to_numpy(float) if f"s{f}_err_jy" in pred else nan for f in freqs]
+        or [nan]
+    )
+    without = (np.isfinite(val) & ~np.isfinite(err)).any(axis=1)
+    model = pred["sed_model"].to_numpy(dtype=str)
+    n_analytic = int((model == "calibrated").sum())
+    n_mc_src = int(np.isin(model, MC_SED_MODELS).sum())
+    n_without = int(without.sum())
+    estimated = n_mc >= MIN_MC_OK
+    cols = ", ".join(f"s{f}_err_jy" for f in freqs)
+    note = None
+    if not estimated and n_without:
+        kept = (
+            f"; the {n_analytic:,} galaxies of the calibrated model keep their analytic "
+            "uncertainties"
+            if n_analytic
+            else ""
+        )
+        note = (
+            f"flux uncertainties not estimated: {n_mc} Monte Carlo draw(s) are fewer than the "
+            f"{MIN_MC_OK} an uncertainty needs, so {cols} are NaN for the {n_without:,} sources "
+            f"of the Monte Carlo models{kept}; use at least {MIN_MC_OK} draws (n_mc, --mc; "
+            "default 200)"
+        )
+    elif n_without:
+        note = (
+            f"{n_without:,} of {n_mc_src:,} Monte Carlo sources have a predicted flux but no "
+            f"uncertainty ({cols} NaN): fewer than {MIN_MC_OK} of their {n_mc} draws had a "
+            "physical SED solution (see mc_ok_frac); more draws (n_mc, --mc) may give them one"
+        )
+    return {
+        "monte_carlo_draws": int(n_mc),
+        "min_valid_draws": int(MIN_MC_OK),
+        "monte_carlo_estimated": bool(estimated),
+        "monte_carlo_sources": n_mc_src,
+        "analytic_sources": n_analytic,
+        "sources_without_uncertainty": n_without,
+        "note": note,
+    }
+
+
 def _summarise_flags(pred):
     try:
         from catalog.flux import summarise_flags
@@ -256,7 +341,11 @@ def build_catalog(
     seed : int
         Seed of the synthetic sky and of the flux Monte Carlo.
     n_mc : int
-        Monte Carlo draws for the predicted-flux uncertainties.
+        Monte Carlo draws for the predicted-flux uncertainties. An uncertainty needs at
+        least :data:`catalog.flux.MIN_MC_OK` (10) draws with a physical solution: with
+        fewer draws the build still runs (quick tests) but the Monte Carlo uncertainties
+        are NaN, as ``provenance["flux_uncertainties"]`` and ``summary["notes"]`` say
+        (:func:`flux_uncertainty_record`).
     band : bool
         Also compute colour-corrected band-integrated fluxes (``s*_band_jy``).
     progress : callable, optional
@@ -275,8 +364,9 @@ def build_catalog(
     Returns
     -------
     BuildResult
-        ``catalog`` (selected rows), ``flagged`` (all rows), ``summary`` (dict),
-        ``paths`` and ``provenance``.
+        ``catalog`` (selected rows), ``flagged`` (all rows), ``summary`` (dict; its
+        ``notes`` are lines for the user, e.g. uncertainties not estimated), ``paths`` and
+        ``provenance``.
 
     Examples
     --------
@@ -393,6 +483,8 @@ def build_catalog(
         df[col] = full.astype(str) if full.dtype == object else full
     for f in PLANCK_FREQS_GHZ:
         df[f"snr_{f}"] = df[f"s{f}_jy"].to_numpy(float) / HFI_RING_NOISE_JY[f]
+    # recorded in every file: a catalogue without uncertainties says so, and why
+    provenance["flux_uncertainties"] = flux_uncertainty_record(pred, int(n_mc))
     timings["sed"] = time.perf_counter() - t0
 
     # The synthetic sky says how close it comes to the published statistics it stands for
@@ -486,6 +578,9 @@ def _summary(flagged, catalog, pred, provenance, paths, timings) -> dict:
         "extragalactic": int(is_x.sum()),
         "sed": sed,
         "n_mc": provenance.get("n_mc"),
+        "flux_uncertainties": provenance.get("flux_uncertainties"),
+        # what the build wants its user to know (the CLI prints each as a "note:" line)
+        "notes": [n for n in [(provenance.get("flux_uncertainties") or {}).get("note")] if n],
         "band": provenance.get("band"),
         "sed_model": provenance.get("sed", {}).get("galaxies", {}).get("model"),
         "ecliptic_frame": ECLIPTIC_FRAME,

@@ -74,6 +74,8 @@ _COLUMN_DOC: dict[str, str] = {
     "n_warm": "warm-component normalisation N_w (S = N x^(beta+3)/(exp(h nu/kT)-1), x = nu/1 THz)",
     "n_cold": "cold-component normalisation N_c (same convention as n_warm)",
     "n_grey": "greybody normalisation N (same convention as n_warm)",
+    "mc_ok_frac": "fraction of the Monte Carlo draws with a physical SED solution "
+    "(s*_err_jy is NaN when fewer than 10 draws had one)",
 }
 
 #: SED normalisations: Jy, in the convention of catalog.sed (frequencies in units of 1 THz).

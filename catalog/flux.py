@@ -28,6 +28,10 @@ chunks keep the temporaries in cache; memory stays bounded).
 ``s*_err_jy`` = half the 16-84 percentile range of the realisations that have a physical
 solution (robust to the long tails the temperature gives); ``mc_ok_frac`` is the fraction
 of realisations that had one (errors need at least ``MIN_MC_OK`` of them, else NaN).
+``mc_ok_frac`` describes the draws, not the uncertainty: with ``n_mc < MIN_MC_OK`` it can
+be 1.0 while every ``s*_err_jy`` is NaN. For every source of a Monte Carlo model,
+``s*_err_jy`` is NaN exactly when ``mc_ok_frac * n_mc < MIN_MC_OK``
+(:func:`catalog.build.flux_uncertainty_record` says so for a build).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from catalog.errors import InputError
 
 FREQS_GHZ = (353, 545, 857)
 CHUNK_SOURCES = 500
+#: Monte Carlo draws with a physical solution an uncertainty needs (fewer: NaN).
 MIN_MC_OK = 10
 BETA_GALACTIC = 2.3
 BETA_GALAXY = 2.0
@@ -380,7 +385,10 @@ def predict_fluxes(
         and ``class`` ("galactic" | "extragalactic"); optionally ``cz`` (km/s, the PSCz
         velocity), used by the calibrated galaxy model for redshift and luminosity.
     n_mc : int
-        Monte Carlo realisations per source (0: no errors, ``s*_err_jy`` NaN).
+        Monte Carlo realisations per source (0: no errors, ``s*_err_jy`` NaN). An error
+        needs at least :data:`MIN_MC_OK` realisations with a physical solution: below
+        that (in particular for any ``n_mc < MIN_MC_OK``) ``s*_err_jy`` is NaN while
+        ``mc_ok_frac`` still gives the fraction of realisations that had a solution.
     seed : int
         Seed of the Monte Carlo (results are reproducible for a given input and seed).
     band : bool

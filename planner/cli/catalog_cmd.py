@@ -29,7 +29,12 @@ def build_cmd(
     seed: int = typer.Option(
         2003, "--seed", help="Seed of the synthetic sky and the flux Monte Carlo."
     ),
-    mc: int = typer.Option(200, "--mc", help="Monte Carlo draws for the flux uncertainties."),
+    mc: int = typer.Option(
+        200,
+        "--mc",
+        help="Monte Carlo draws for the flux uncertainties (at least 10 for an uncertainty; "
+        "fewer build without them, with a note).",
+    ),
     band: bool = typer.Option(
         False, "--band/--no-band", help="Also compute colour-corrected band fluxes."
     ),
@@ -93,6 +98,9 @@ def build_cmd(
         err_console.print(f"[bold yellow]{prefix}{escape(text)}[/]", highlight=False)
     if s["synthetic"]:
         err_console.print("[bold yellow]SYNTHETIC SKY[/] — not the real IRAS PSC")
+    for note in s.get("notes") or ():
+        # (e.g. --mc below the draws an uncertainty needs: the errors are NaN)
+        err_console.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
     if json_out:
         print_json(s)
         return

@@ -248,3 +248,92 @@ def test_the_cli_names_psc_and_pscz_flags(capsys, tmp_path):
     )
     err = " ".join(capsys.readouterr().err.split())
     assert rc == 4 and f"--psc {p} with --sky synthetic: also give --pscz FILE" in err
+
+
+# ---------------------------------------------------------------- too few Monte Carlo draws
+def _mc_sources(cat):
+    return cat["sed_model"].isin(build.MC_SED_MODELS).to_numpy()
+
+
+@pytest.mark.parametrize("n_mc", [1, 5, 9])
+def test_too_few_draws_are_recorded_not_silent(n_mc, tmp_path):
+    from catalog.flux import MIN_MC_OK
+
+    res = build.build_catalog(sky="synthetic", out_dir=tmp_path, n_rows=3000, n_mc=n_mc, seed=7)
+    mc = _mc_sources(res.catalog)
+    assert mc.sum() > 0
+    # the outcome itself: every Monte Carlo uncertainty is NaN ...
+    for f in (353, 545, 857):
+        assert res.catalog[f"s{f}_err_jy"][mc].isna().all()
+    # ... while mc_ok_frac keeps its meaning (the fraction of draws with a solution)
+    frac = res.catalog["mc_ok_frac"][mc].to_numpy()
+    assert np.isfinite(frac).all() and ((frac >= 0) & (frac <= 1)).all()
+    np.testing.assert_allclose(frac * n_mc, np.round(frac * n_mc), atol=1e-9)
+    rec = res.provenance["flux_uncertainties"]
+    assert rec["monte_carlo_estimated"] is False and rec["min_valid_draws"] == MIN_MC_OK == 10
+    assert rec["monte_carlo_draws"] == n_mc
+    assert rec["monte_carlo_sources"] == rec["sources_without_uncertainty"] == int(mc.sum())
+    assert rec["note"].startswith("flux uncertainties not estimated")
+    assert res.summary["flux_uncertainties"] == rec and res.summary["notes"] == [rec["note"]]
+    # recorded in the files too
+    for fmt in ("parquet", "csv", "fits", "vot"):
+        prov = read_catalog(res.paths[fmt]).attrs["provenance"]
+        assert prov["flux_uncertainties"]["monte_carlo_estimated"] is False
+
+
+def test_enough_draws_say_nothing_or_which_sources_lack_one():
+    res = build.build_catalog(sky="synthetic", out_dir=None, n_rows=3000, n_mc=200, seed=7)
+    rec = res.provenance["flux_uncertainties"]
+    assert rec["monte_carlo_estimated"] is True and rec["sources_without_uncertainty"] == 0
+    assert rec["note"] is None and res.summary["notes"] == []
+    assert np.isfinite(res.catalog["s857_err_jy"][_mc_sources(res.catalog)]).all()
+    # at the minimum, a source most of whose draws had no solution has no uncertainty
+    res = build.build_catalog(sky="synthetic", out_dir=None, n_rows=30000, n_mc=10, seed=7)
+    mc = _mc_sources(res.catalog)
+    lacking = (np.round(res.catalog["mc_ok_frac"].to_numpy() * 10) < 10) & mc
+    assert lacking.sum() > 0
+    np.testing.assert_array_equal(res.catalog["s857_err_jy"].isna().to_numpy()[mc], lacking[mc])
+    rec = res.provenance["flux_uncertainties"]
+    assert rec["monte_carlo_estimated"] is True
+    assert rec["sources_without_uncertainty"] == int(lacking.sum())
+    assert f"{int(lacking.sum()):,} of {int(mc.sum()):,} Monte Carlo sources" in rec["note"]
+
+
+def test_the_calibrated_model_keeps_its_analytic_uncertainties_and_says_so():
+    res = build.build_catalog(
+        sky="synthetic", out_dir=None, n_rows=3000, n_mc=3, seed=7, sed="calibrated"
+    )
+    cal = res.catalog["sed_model"].to_numpy() == "calibrated"
+    assert cal.sum() > 0 and np.isfinite(res.catalog["s857_err_jy"][cal]).all()
+    rec = res.provenance["flux_uncertainties"]
+    assert rec["analytic_sources"] == int(cal.sum())
+    assert "calibrated model keep their analytic uncertainties" in rec["note"]
+
+
+@pytest.mark.parametrize("json_out", [False, True])
+def test_the_cli_prints_a_note_for_too_few_draws(capsys, tmp_path, monkeypatch, json_out):
+    import functools
+
+    import catalog.synthetic as synthetic
+    from planner.cli import main
+
+    monkeypatch.setattr(
+        synthetic, "make_synthetic_sky", functools.partial(synthetic.make_synthetic_sky, 3000)
+    )
+    args = ["catalog", "build", "--sky", "synthetic", "--mc", "5", "--out", str(tmp_path / "o")]
+    rc = main(args + (["--json"] if json_out else []))
+    out, err = capsys.readouterr()
+    err = " ".join(err.split())
+    assert rc == 0
+    assert (
+        "note: flux uncertainties not estimated: 5 Monte Carlo draw(s) are fewer than the 10" in err
+    )
+    assert "use at least 10 draws (n_mc, --mc; default 200)" in err
+    if json_out:
+        import json
+
+        assert json.loads(out)["flux_uncertainties"]["monte_carlo_estimated"] is False
+    rc = main(
+        ["catalog", "build", "--sky", "synthetic", "--mc", "50", "--out", str(tmp_path / "p")]
+    )
+    assert rc == 0 and "note:" not in capsys.readouterr().err
