@@ -29,7 +29,12 @@ def build_cmd(
     seed: int = typer.Option(
         2003, "--seed", help="Seed of the synthetic sky and the flux Monte Carlo."
     ),
-    mc: int = typer.Option(200, "--mc", help="Monte Carlo draws for the flux uncertainties."),
+    mc: int = typer.Option(
+        200,
+        "--mc",
+        help="Monte Carlo draws for the flux uncertainties (at least 10 for an uncertainty; "
+        "fewer build without them, with a note).",
+    ),
     band: bool = typer.Option(
         False, "--band/--no-band", help="Also compute colour-corrected band fluxes."
     ),
@@ -61,6 +66,14 @@ def build_cmd(
     check_choice(sed, "--sed", SED_MODELS)
     check_seed(seed)
     check_number(mc, "--mc", lo=1, integer=True)
+    if psc is not None and pscz is None and sky == "synthetic":
+        from catalog.errors import InputError
+
+        # (the library says psc=/pscz=/sky=: here the flags are named)
+        raise InputError(
+            f"--psc {psc} with --sky synthetic: also give --pscz FILE (a synthetic PSCz "
+            "cannot classify the sources of a real PSC file)"
+        )
     if psc is None:
         # A whole sky selects thousands of calibrators: refuse an absurd --mc at once
         # (the exact check, on the selected count, runs before the draws).
@@ -85,6 +98,9 @@ def build_cmd(
         err_console.print(f"[bold yellow]{prefix}{escape(text)}[/]", highlight=False)
     if s["synthetic"]:
         err_console.print("[bold yellow]SYNTHETIC SKY[/] — not the real IRAS PSC")
+    for note in s.get("notes") or ():
+        # (e.g. --mc below the draws an uncertainty needs: the errors are NaN)
+        err_console.print(f"note: {note}", highlight=False, soft_wrap=True, markup=False)
     if json_out:
         print_json(s)
         return
@@ -226,14 +242,10 @@ def counts_cmd(
     json_out: bool = typer.Option(False, "--json", help="Print JSON on stdout only."),
 ) -> None:
     """N(>= S) of galactic and extragalactic calibrators at SNR 10-400 per channel."""
-    from catalog.checks import check_calibrator_values
     from catalog.counts import counts_table
-    from catalog.export import read_catalog
     from planner.cli._common import err_console, out_console, print_json
 
-    df = read_catalog(catalog)
-    check_calibrator_values(df, str(catalog))  # an unknown class would be counted nowhere
-    res = counts_table(df)
+    res = counts_table(catalog)  # reads the file and checks its values
     if res["sky"] == "synthetic":
         err_console.print("[bold yellow]SYNTHETIC SKY[/] — not the real IRAS PSC")
     if json_out:
