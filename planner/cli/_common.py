@@ -158,26 +158,30 @@ def check_number(
 ):
     """Check one option value: finite, within ``[lo, hi]`` (an end excluded when open).
 
+    The library's checker (:func:`planner.params.number`) under the option's name.
+
     Raises
     ------
     UsageError
         Naming the option, the value found and the range expected.
     """
-    if value is None:
-        return value
-    x = float(value)
-    rng = (
-        ("(" if lo_open else "[")
-        + ("-inf" if lo is None else f"{lo:g}")
-        + ", "
-        + ("inf)" if hi is None else f"{hi:g}" + (")" if hi_open else "]"))
-    )
-    bad = not math.isfinite(x)
-    bad = bad or (lo is not None and (x <= lo if lo_open else x < lo))
-    bad = bad or (hi is not None and (x >= hi if hi_open else x > hi))
-    if bad:
-        kind = "an integer" if integer else "a number"
-        raise UsageError(f"{name}: got {value!r}; expected {kind} in {rng}")
+    from planner import params
+
+    try:
+        params.number(
+            value,
+            name,
+            lo=lo,
+            hi=hi,
+            lo_open=lo_open,
+            hi_open=hi_open,
+            integer=integer,
+            optional=True,
+        )
+    except UsageError:
+        raise
+    except InputError as exc:
+        raise UsageError(str(exc)) from None
     return value
 
 
@@ -207,9 +211,15 @@ def check_choice(value: str | None, name: str, choices) -> str | None:
 
 
 def check_seed(seed: int | None, name: str = "--seed") -> int | None:
-    """A random seed must be a non-negative integer below 2**63 (numpy's range)."""
-    if seed is not None and not 0 <= int(seed) < 2**63:
-        raise UsageError(f"{name}: got {seed}; expected a non-negative integer below 2**63")
+    """A random seed must be a non-negative integer below 2**63 (numpy's range):
+    :func:`planner.params.seed` under the option's name."""
+    from planner import params
+
+    if seed is not None:
+        try:
+            params.seed(seed, name)
+        except InputError as exc:
+            raise UsageError(str(exc)) from None
     return seed
 
 
