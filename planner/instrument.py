@@ -577,16 +577,54 @@ def load_instrument(name_or_path: str | Path) -> Instrument:
     return Instrument.load(name_or_path)
 
 
-def as_instrument(instrument) -> Instrument:
+#: What the planner reads of an instrument (a stand-in object must have these).
+PLANNING_ATTRIBUTES = ("noise_jy", "boresight_deg", "cross_scan_rad", "sigma_rad")
+
+
+def as_instrument(instrument, name: str = "instrument", needs: tuple[str, ...] = ()) -> Instrument:
     """``instrument`` itself, or the preset / TOML file it names (:meth:`Instrument.load`).
+
+    Parameters
+    ----------
+    instrument : Instrument, str, path or instrument-like object
+        An :class:`Instrument`, a preset name or TOML path, or a stand-in object (a test
+        double) having the attributes ``needs``.
+    name : str
+        The parameter named in the error message.
+    needs : tuple of str
+        Attributes an object other than an :class:`Instrument` must have
+        (:data:`PLANNING_ATTRIBUTES` for the planner).
+
+    Raises
+    ------
+    InputError
+        None, a number, a container, or an object without ``needs``: naming ``name``.
 
     Examples
     --------
     >>> as_instrument("planck-hfi-857").name
     'planck-hfi-857'
+    >>> as_instrument(857)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    catalog.errors.InputError: instrument: got 857 (int); expected an Instrument, a preset name ...
     """
+    import numbers
     import os
 
     if isinstance(instrument, str | os.PathLike):
         return Instrument.load(instrument)
+    if isinstance(instrument, Instrument):
+        return instrument
+    plain = instrument is None or isinstance(
+        instrument, numbers.Number | bytes | list | tuple | dict | set | np.ndarray | np.bool_
+    )
+    missing = [a for a in needs if not hasattr(instrument, a)]
+    if plain or missing:
+        lacks = f", without {', '.join(missing)}" if missing and not plain else ""
+        raise InputError(
+            f"{name}: got {instrument!r:.60} ({type(instrument).__name__}{lacks}); expected "
+            f"an Instrument, a preset name (one of {', '.join(list_instruments())}) or an "
+            "instrument TOML file"
+        )
     return instrument
