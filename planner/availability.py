@@ -21,6 +21,7 @@ uniformly over the bin's area with ``|b| <= 5 deg`` (longitude uniform in the bi
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import os
 from pathlib import Path
@@ -44,6 +45,8 @@ PHASE_COLUMNS = [
 ]
 WEEK_DAYS = 7.0
 GALACTIC_SPREAD_MODES = ("positions", "paper")
+#: What a roll angle must be (plan_weekly, and each of a sweep's rolls).
+ROLL_EXPECTED = "a roll angle in degrees, |rho| <= 90"
 #: |b| limit (deg) and longitude bin (deg) of the "paper" galactic spread.
 PAPER_B_MAX_DEG = 5.0
 PAPER_L_BIN_DEG = 10.0
@@ -248,23 +251,83 @@ def summarise(
 
 
 # -- inputs ---------------------------------------------------------------------------------
-def catalog_frame(catalog) -> tuple[pd.DataFrame, str | None]:
+def catalog_frame(catalog, name: str = "catalog") -> tuple[pd.DataFrame, str | None]:
     """A catalogue argument as a checked DataFrame, and the file it came from.
 
     ``catalog`` is a file path (:func:`load_catalog`), a pandas DataFrame or an astropy
-    Table; a frame or table gets the checks a file gets, on a copy (the caller's frame is
-    not changed, and its rows keep the caller's numbering).
+    Table; a frame or table gets the checks a file gets
+    (:func:`catalog.checks.check_calibrator_values`: classes, unique names, coordinate
+    ranges, ``elon/elat`` and ``glon/glat`` consistent with ``ra/dec``, fluxes), on a copy
+    (the caller's frame is not changed, and its rows keep the caller's numbering).
+    ``name`` is the parameter named when ``catalog`` is neither.
+
+    The checks cost ~50 ms on a 7,859-row catalogue (mostly the coordinate transform); a
+    frame whose content (every column) is that of a frame already checked in this process
+    is not checked again, so a catalogue used for one strategy after another pays them once.
     """
     if isinstance(catalog, str | os.PathLike):
         return load_catalog(catalog), str(catalog)
     from catalog.checks import as_frame, check_calibrator_values  # noqa: PLC0415
 
-    given = as_frame(catalog, "catalog")
+    given = as_frame(catalog, name)
     path = given.attrs.get("path")
+    key = _content_key(given)
+    if key in _CHECKED:
+        _CHECKED.move_to_end(key)
+        out = given.copy(deep=False)
+        out.attrs = dict(given.attrs)
+        return out, path
     out = given.copy()
     out.attrs = dict(given.attrs)
     check_calibrator_values(out, f"catalogue DataFrame{f' (from {path})' if path else ''}")
+    remember_checked(out)
     return out, path
+
+
+#: Content keys of the frames checked in this process (most recent last), at most
+#: _CHECKED_MAX: see :func:`catalog_frame`.
+_CHECKED: collections.OrderedDict[bytes, None] = collections.OrderedDict()
+_CHECKED_MAX = 32
+
+
+def remember_checked(df: pd.DataFrame) -> None:
+    """Record ``df`` as a checked catalogue: :func:`catalog_frame` then takes a frame of
+    the same content without checking it again.
+
+    For frames made from a checked one in ways that keep every check true (a subset of
+    its rows, coordinate columns computed from its ``ra/dec``).
+    """
+    key = _content_key(df)
+    _CHECKED[key] = None
+    _CHECKED.move_to_end(key)
+    while len(_CHECKED) > _CHECKED_MAX:
+        _CHECKED.popitem(last=False)
+
+
+def _content_key(df: pd.DataFrame) -> bytes:
+    """A digest of a frame's content: its length, column names and types, and the values
+    of every column (equal digests: the same checks pass)."""
+    import hashlib  # noqa: PLC0415
+
+    h = hashlib.sha256(str(len(df)).encode())
+    # a frame without attrs: df[c] deep-copies attrs (a catalogue's provenance), per column
+    view = pd.DataFrame(df, copy=False)
+    view.attrs = {}
+    for name, col in view.items():
+        dtype = col.dtype
+        h.update(f"|{name!r}:{dtype}|".encode())
+        if isinstance(dtype, np.dtype) and dtype.kind in "biufcmM":
+            h.update(np.ascontiguousarray(col.to_numpy()).view(np.uint8).data)
+            continue
+        arrow = getattr(col.array, "__arrow_array__", None)
+        if arrow is not None:  # Arrow strings: their buffers, no conversion
+            for chunk in arrow().chunks:
+                h.update(f"{chunk.offset},{len(chunk)}".encode())
+                for buf in chunk.buffers():
+                    h.update(b"-" if buf is None else memoryview(buf))
+            continue
+        h.update(pd.util.hash_pandas_object(col, index=False).to_numpy().view(np.uint8).data)
+    return h.digest()
 
 
 def load_catalog(path) -> pd.DataFrame:
@@ -317,6 +380,7 @@ def load_catalog(path) -> pd.DataFrame:
 
     # the same value checks wherever a catalogue file enters (plan weekly, sweep, run)
     check_calibrator_values(df, str(p))
+    remember_checked(df)  # (the frame handed on to plan_weekly or a sweep: not checked again)
     return df
 
 
@@ -371,7 +435,40 @@ def spread_galactic_paper(df: pd.DataFrame, seed: int = 0) -> pd.DataFrame:
     return out
 
 
-def _resolve_model(model, instrument, progress=None, *, rho_deg=None, requirement_arcmin=None):
+def resolve_model(
+    model,
+    instrument,
+    progress=None,
+    *,
+    rho_deg=None,
+    requirement_arcmin=None,
+    callable_model: bool = True,
+):
+    """The usability model a plan uses: ``model`` itself, the file it names, or (None) the
+    instrument's cached model.
+
+    Parameters
+    ----------
+    model : UsabilityModel, callable, path or None
+        A model (checked against the instrument's hash when it records one), a ``.npz``
+        file, or None: :func:`planner.usability.load_model` takes the instrument's cached
+        model with default settings, widened to cover ``rho_deg`` and
+        ``requirement_arcmin`` (simulated on first use: minutes; cached afterwards).
+    instrument : Instrument
+    progress : rich Progress or (Progress, task id), optional
+        Shows a model being built.
+    rho_deg, requirement_arcmin : float or list of float, optional
+        The rolls and requirements the plan evaluates.
+    callable_model : bool
+        Refuse a model that cannot be evaluated (neither callable nor ``evaluate_many``);
+        False where a user's weekly counter takes the model instead.
+
+    Raises
+    ------
+    InputError
+        A missing model file, a model of another instrument, or (``callable_model``) an
+        object that is not a model, naming ``model``.
+    """
     if model is None:
         from planner import usability
 
@@ -382,8 +479,10 @@ def _resolve_model(model, instrument, progress=None, *, rho_deg=None, requiremen
         return usability.load_model(
             instrument,
             progress=progress,
-            rho_deg=[rho_deg],
-            requirement_arcmin=None if requirement_arcmin is None else [requirement_arcmin],
+            rho_deg=None if rho_deg is None else np.atleast_1d(rho_deg).tolist(),
+            requirement_arcmin=(
+                None if requirement_arcmin is None else np.atleast_1d(requirement_arcmin).tolist()
+            ),
         )
     if isinstance(model, str | os.PathLike):
         from planner.usability import UsabilityModel
@@ -392,6 +491,12 @@ def _resolve_model(model, instrument, progress=None, *, rho_deg=None, requiremen
         if not p.is_file():
             raise InputError(f"{p}: usability model file not found; expected a .npz model")
         model = UsabilityModel.load(p)
+    if callable_model and not (callable(model) or hasattr(model, "evaluate_many")):
+        raise InputError(
+            f"model: got {model!r:.60} ({type(model).__name__}); expected a UsabilityModel, "
+            "a callable model(snr, psi_deg, rho_deg, *, requirement_arcmin, step_arcmin), "
+            "a .npz model file, or None (the instrument's cached model)"
+        )
     check_model(model, instrument)
     return model
 
@@ -426,9 +531,10 @@ def plan_weekly(
 
     Parameters
     ----------
-    catalog : DataFrame or path
+    catalog : DataFrame, astropy Table or path
         Calibrator catalogue (``name, class, ra_deg, dec_deg`` and the predicted flux of
-        the instrument's channel(s): ``s857_jy``, ``s545_jy``...).
+        the instrument's channel(s): ``s857_jy``, ``s545_jy``...), checked by
+        :func:`catalog_frame`.
     strategy : ScanningStrategy or str
         Strategy object, preset name, TOML file or ``module:Class``.
     instrument : Instrument or str
@@ -439,19 +545,19 @@ def plan_weekly(
         :func:`planner.usability.load_model` takes the instrument's cached model with
         default settings, simulating it on first use (minutes; cached afterwards).
     rho_deg : float
-        Roll angle.
+        Roll angle (deg, ``|rho| <= 90``).
     requirement_arcmin : float, optional
-        Roll-error requirement (None: the model's default, 4.4').
+        Roll-error requirement (arcmin, > 0; None: the model's default, 4.4').
     mission_days : float
-        Mission length (days).
+        Mission length (days, > 0).
     start : str or astropy Time, optional
         Mission start date (anti-Sun longitude at start).
     snr_min : float, optional
-        Drop sources whose SNR in the planned channel is below this.
+        Drop sources whose SNR in the planned channel is below this (>= 0).
     galactic_spread : {"positions", "paper"}
         Galactic sources at catalogue positions, or spread as in the original study.
     seed : int
-        Seed of the ``paper`` spread.
+        Seed of the ``paper`` spread (an integer in ``[0, 2**63)``).
     progress : (rich Progress, task id), optional
         Crossings progress (the Progress also shows a model being built).
 
@@ -459,41 +565,66 @@ def plan_weekly(
     -------
     WeeklyResult
 
+    Raises
+    ------
+    InputError
+        A bad catalogue, strategy, instrument, model or value, naming the parameter.
+
+    Notes
+    -----
+    The number parameters (``rho_deg``, ``requirement_arcmin``, ``mission_days``,
+    ``snr_min``) take one number each: a plain number, a numpy scalar or 0-d array, or an
+    astropy Quantity in a compatible unit.  A list or array, even of one value, is refused
+    (:func:`planner.params.number`): several rolls are planned with
+    :func:`planner.sweep.run_sweep` or a loop.
+
     Examples
     --------
     >>> res = plan_weekly("catalogs/calibrators.parquet", "ecliptic",
     ...                   "planck-hfi-545")  # doctest: +SKIP
     >>> res.summary["weekly_min"]  # doctest: +SKIP
     """
-    if galactic_spread not in GALACTIC_SPREAD_MODES:
+    if not isinstance(galactic_spread, str) or galactic_spread not in GALACTIC_SPREAD_MODES:
         raise InputError(
-            f"galactic_spread: {galactic_spread!r}; expected one of {', '.join(GALACTIC_SPREAD_MODES)}"
+            f"galactic_spread: got {galactic_spread!r}; expected one of "
+            f"{', '.join(GALACTIC_SPREAD_MODES)}"
         )
-    from catalog.quantities import value_in  # noqa: PLC0415
+    from planner import params  # noqa: PLC0415
 
-    rho_deg = value_in(rho_deg, "deg", "rho_deg")
-    requirement_arcmin = value_in(requirement_arcmin, "arcmin", "requirement_arcmin")
-    mission_days = value_in(mission_days, "day", "mission_days")
-    rho_deg = float(rho_deg) + 0.0  # (-0 is 0: no "rho = -0 deg" label)
-    if not np.isfinite(rho_deg) or abs(rho_deg) > 90:
-        raise InputError(f"rho_deg: {rho_deg}; expected a roll angle in degrees, |rho| <= 90")
-    if requirement_arcmin is not None:
-        requirement_arcmin = float(requirement_arcmin)
-        if not np.isfinite(requirement_arcmin) or requirement_arcmin <= 0:
-            raise InputError(
-                f"requirement_arcmin: {requirement_arcmin}; expected a positive number of arcmin"
-            )
-    from planner.instrument import as_instrument  # noqa: PLC0415
+    rho_deg = params.number(rho_deg, "rho_deg", unit="deg", lo=-90, hi=90, expected=ROLL_EXPECTED)
+    rho_deg += 0.0  # (-0 is 0: no "rho = -0 deg" label)
+    requirement_arcmin = params.number(
+        requirement_arcmin,
+        "requirement_arcmin",
+        unit="arcmin",
+        lo=0,
+        lo_open=True,
+        optional=True,
+        expected="a positive number of arcmin",
+    )
+    mission_days = params.number(
+        mission_days,
+        "mission_days",
+        unit="day",
+        lo=0,
+        lo_open=True,
+        expected="a positive number of days",
+    )
+    snr_min = params.number(
+        snr_min, "snr_min", lo=0, optional=True, expected="a signal-to-noise ratio >= 0"
+    )
+    seed = params.seed(seed, "seed")
+    from planner.instrument import PLANNING_ATTRIBUTES, as_instrument  # noqa: PLC0415
 
-    instrument = as_instrument(instrument)
+    instrument = as_instrument(instrument, "instrument", needs=PLANNING_ATTRIBUTES)
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)
 
-    catalog, path = catalog_frame(catalog)
+    catalog, path = catalog_frame(catalog, "catalog")
     # every cheap check before a model is loaded or built
     _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
-    model = _resolve_model(
+    model = resolve_model(
         model, instrument, progress, rho_deg=rho_deg, requirement_arcmin=requirement_arcmin
     )
     sky = _catalog_sky(catalog)
@@ -503,14 +634,14 @@ def plan_weekly(
     has_flux = np.isfinite(snr)
     keep = has_flux.copy()
     if snr_min is not None:
-        snr_min = float(snr_min)
         keep &= snr >= snr_min
     cat = catalog.loc[keep].reset_index(drop=True)
     cat.attrs = dict(catalog.attrs)
     if galactic_spread == "paper":
         cat = spread_galactic_paper(cat, seed=seed)
 
-    xc = _crossings.compute_crossings(
+    # (the catalogue, strategy and instrument are checked above: not again)
+    xc = _crossings.crossings_table(
         cat, strategy, instrument, mission_days=mission_days, progress=progress
     )
     # source_index points at the rows of the catalogue given, not of its usable subset
@@ -747,6 +878,8 @@ __all__ = [
     "model_range_warnings",
     "n_weeks_for",
     "plan_weekly",
+    "remember_checked",
+    "resolve_model",
     "snr_column",
     "spread_galactic_paper",
     "summarise",

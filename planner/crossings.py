@@ -564,12 +564,16 @@ def compute_crossings(
 
     Parameters
     ----------
-    catalog_df : DataFrame
+    catalog_df : DataFrame, astropy Table or path
         Calibrator catalogue (needs ``name, class, ra_deg, dec_deg`` and the flux of the
         instrument's channel(s), e.g. ``s857_jy``; uses
-        ``elon_deg, elat_deg, glon_deg, glat_deg`` when present).  Rows without a finite
-        positive flux are skipped (counted in ``attrs``).  ``snr`` is
-        :func:`planner.channels.source_snr` (``attrs["channel"]`` names the channel).
+        ``elon_deg, elat_deg, glon_deg, glat_deg`` when present, which must be the
+        coordinates of ``ra_deg/dec_deg``), checked as
+        :func:`planner.availability.plan_weekly` checks it
+        (:func:`planner.availability.catalog_frame`; once per catalogue content in a
+        process).  Rows without a finite positive flux are skipped (counted in
+        ``attrs``).  ``snr`` is :func:`planner.channels.source_snr` (``attrs["channel"]``
+        names the channel).
     strategy : ScanningStrategy or str
         A strategy object or anything :func:`planner.scanning.load_strategy` reads.
     instrument : Instrument or str
@@ -604,21 +608,86 @@ def compute_crossings(
     >>> from planner.instrument import Instrument  # doctest: +SKIP
     >>> x = compute_crossings(cat, "ecliptic", Instrument.load("planck-hfi-857"))  # doctest: +SKIP
     """
-    import pandas as pd
+    from planner import params
+    from planner.availability import catalog_frame
+    from planner.instrument import PLANNING_ATTRIBUTES, as_instrument
 
-    from catalog.checks import as_frame
-    from catalog.quantities import value_in
-    from planner import channels as _channels
-
-    mission_days = value_in(mission_days, "day", "mission_days")
-    reach_arcmin = value_in(reach_arcmin, "arcmin", "reach_arcmin")
-    from planner.instrument import as_instrument
-
-    instrument = as_instrument(instrument)
-    catalog_df = as_frame(catalog_df, "catalog_df")
+    mission_days = params.number(
+        mission_days,
+        "mission_days",
+        unit="day",
+        lo=0,
+        lo_open=True,
+        expected="a positive number of days",
+    )
+    reach_arcmin = params.number(
+        reach_arcmin,
+        "reach_arcmin",
+        unit="arcmin",
+        lo=0,
+        lo_open=True,
+        optional=True,
+        expected="a positive number of arcmin",
+    )
+    coarse_rings = params.number(
+        coarse_rings,
+        "coarse_rings",
+        lo=1,
+        integer=True,
+        optional=True,
+        expected="a whole number of rings >= 1",
+    )
+    coarse_rings = None if coarse_rings is None else int(coarse_rings)
+    instrument = as_instrument(instrument, "instrument", needs=PLANNING_ATTRIBUTES)
+    # the checks plan_weekly makes (columns, values, ecliptic/galactic columns consistent
+    # with ra/dec): paid once per catalogue content in a process (catalog_frame)
+    catalog_df, _ = catalog_frame(catalog_df, "catalog_df")
     if not isinstance(strategy, scanning.ScanningStrategy):
         strategy = scanning.load_strategy(strategy)
     strategy = strategy.at_start(start)
+    return crossings_table(
+        catalog_df,
+        strategy,
+        instrument,
+        mission_days=mission_days,
+        reach_arcmin=reach_arcmin,
+        coarse_rings=coarse_rings,
+        progress=progress,
+    )
+
+
+def crossings_table(
+    catalog_df: pd.DataFrame,
+    strategy,
+    instrument,
+    *,
+    mission_days: float = scanning.MISSION_DAYS,
+    reach_arcmin: float | None = None,
+    coarse_rings: int | None = None,
+    progress=None,
+) -> pd.DataFrame:
+    """:func:`compute_crossings` of inputs already checked (no checks but the columns').
+
+    Parameters
+    ----------
+    catalog_df : DataFrame
+        A catalogue that passed :func:`planner.availability.catalog_frame`, or a frame made
+        from one keeping its checks true (plan_weekly's row subset and galactic spread).
+    strategy : ScanningStrategy
+        At its start date (``at_start`` applied).
+    instrument : Instrument
+    mission_days, reach_arcmin, coarse_rings, progress
+        Plain values, as :func:`compute_crossings` takes them once checked.
+
+    Returns
+    -------
+    DataFrame
+        As :func:`compute_crossings`.
+    """
+    import pandas as pd
+
+    from planner import channels as _channels
+
     _channels.require_flux_columns(catalog_df, instrument, positions=True)
     noise = float(instrument.noise_jy)
     if not np.isfinite(noise) or noise <= 0:
@@ -716,6 +785,7 @@ __all__ = [
     "OUTPUT_COLUMNS",
     "REQUIRED_COLUMNS",
     "compute_crossings",
+    "crossings_table",
     "find_passages",
     "find_passages_and_pairs",
     "with_coordinates",

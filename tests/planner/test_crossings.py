@@ -10,6 +10,7 @@ from catalog.errors import InputError
 from planner import crossings as cx
 from planner.instrument import Instrument
 from planner.scanning import Ecliptic, Sinusoidal
+from tests.fakes import sky_columns
 
 YEAR = 365.25
 ARCMIN = np.pi / 180 / 60
@@ -30,13 +31,9 @@ def _catalog(n, seed=0, elat_max=90.0):
         {
             "name": [f"src{i:05d}" for i in range(n)],
             "class": np.where(rng.random(n) < 0.5, "galactic", "extragalactic"),
-            # positions given directly in ecliptic coordinates (ra/dec only carried along)
-            "ra_deg": lon,
-            "dec_deg": lat,
-            "elon_deg": lon,
-            "elat_deg": lat,
-            "glon_deg": lon,
-            "glat_deg": lat,
+            # positions given in ecliptic coordinates, the others consistent with them
+            # (compute_crossings refuses ecliptic columns that are not those of ra/dec)
+            **sky_columns(lon, lat),
             "s857_jy": rng.uniform(1, 50, n),
         }
     )
@@ -155,7 +152,10 @@ def test_ecliptic_two_sky_coverages_a_year(inst):
     # plus 600 sources in the polar caps, 83 < |beta| < 86.5 deg
     rng = np.random.default_rng(40)
     cap = _catalog(600, seed=41)
-    cap["elat_deg"] = rng.choice([-1, 1], 600) * rng.uniform(83.0, 86.5, 600)
+    cap_lat = rng.choice([-1, 1], 600) * rng.uniform(83.0, 86.5, 600)
+    cap = cap.assign(
+        name=[f"cap{i:03d}" for i in range(600)], **sky_columns(cap["elon_deg"], cap_lat)
+    )
     cat = pd.concat([cat, cap], ignore_index=True)
     out = cx.compute_crossings(cat, Ecliptic(), inst)
     by_src = out.groupby("source_index")["time_days"].apply(_epochs)

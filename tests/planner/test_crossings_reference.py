@@ -18,6 +18,7 @@ from planner import crossings as cx
 from planner import passages
 from planner.instrument import Instrument
 from planner.scanning import Ecliptic, PythonStrategy, Sinusoidal, list_strategies, load_strategy
+from tests.fakes import sky_columns
 
 from .reference_crossings import find_passages_by_ring_scan
 
@@ -38,12 +39,9 @@ def _sky(n, seed, lat_lo=-90.0, lat_hi=90.0):
         {
             "name": [f"r{i:05d}" for i in range(n)],
             "class": np.where(rng.random(n) < 0.5, "galactic", "extragalactic"),
-            "ra_deg": lon,
-            "dec_deg": lat,
-            "elon_deg": lon,
-            "elat_deg": lat,
-            "glon_deg": lon,
-            "glat_deg": lat,
+            # ecliptic positions, the other coordinates consistent with them
+            # (compute_crossings refuses columns that are not those of ra/dec)
+            **sky_columns(lon, lat),
             "s857_jy": rng.uniform(1, 50, n),
         }
     )

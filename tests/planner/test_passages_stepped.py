@@ -18,7 +18,7 @@ from planner import passages
 from planner import passages_sinusoidal as ps
 from planner.instrument import Instrument
 from planner.scanning import PythonStrategy, Sinusoidal
-from tests.fakes import count_calls
+from tests.fakes import count_calls, sky_columns
 
 from .test_crossings_reference import Wobble, _assert_same, _reference, _sky
 
@@ -218,9 +218,7 @@ def test_sinusoidal_tables_match_the_ring_scan(inst, monkeypatch, strat):
     edge = 90.0 - np.degrees(np.radians(inst.boresight_deg) + yc)
     lat = np.clip(edge + np.random.default_rng(22).uniform(-3, 3, 400) * np.degrees(reach), -90, 90)
     near = _sky(400, seed=23)
-    near["elat_deg"] = near["dec_deg"] = near["glat_deg"] = lat * np.where(
-        np.arange(400) % 2, 1, -1
-    )
+    near = near.assign(**sky_columns(near["elon_deg"], lat * np.where(np.arange(400) % 2, 1, -1)))
     cat = pd.concat([cat, near], ignore_index=True)
     cat["name"] = [f"s{i}" for i in range(len(cat))]
     out = cx.compute_crossings(cat, strat, inst, mission_days=150.0)
