@@ -132,7 +132,7 @@ class SweepResult:
 
 
 def evaluate_strategy(
-    catalog: pd.DataFrame,
+    catalog,
     strategy,
     instrument,
     model,
@@ -152,16 +152,52 @@ def evaluate_strategy(
     finder and the weekly counter (:func:`planner.sweep_eval.table_counts`); they must be
     importable top-level functions when the sweep runs on a cluster.
 
-    Returns the long table ``strategy_key, strategy, <params>, rho_deg,
-    requirement_arcmin, week, complete, galactic, extragalactic, total``.
+    Parameters
+    ----------
+    catalog : DataFrame, astropy Table or path
+        The calibrator catalogue, checked as :func:`planner.availability.plan_weekly`
+        checks it.
+    strategy : ScanningStrategy or str
+        A strategy object, preset name, TOML file or ``module:Class``.
+    instrument : Instrument or str
+        An instrument, preset name or TOML file.
+    model : UsabilityModel, callable, path or None
+        As for :func:`planner.availability.plan_weekly`; None: the instrument's cached
+        model covering the rolls and requirements (simulated on first use).
+    rho_deg_list, requirement_list : sequence of float, array or Quantity
+        Roll angles (deg, ``|rho| <= 90``) and roll-error requirements (arcmin, > 0); a
+        single number is a list of one, a value given twice is evaluated once.
+    mission_days, start
+        Mission length (days) and start date, as for ``compute_crossings``.
+    crossings_fn, weekly_fn : callable, optional
+        See above.
+
+    Returns
+    -------
+    DataFrame
+        The long table ``strategy_key, strategy, <params>, rho_deg, requirement_arcmin,
+        week, complete, galactic, extragalactic, total``.
+
+    Raises
+    ------
+    InputError
+        A bad catalogue, strategy, instrument, model or list, naming the parameter.
 
     Examples
     --------
     >>> evaluate_strategy(cat, Sinusoidal(5, 1, 0), inst, model, [0.0], [4.4])  # doctest: +SKIP
     """
-    rhos = [float(r) for r in rho_deg_list]
-    reqs = [float(q) for q in requirement_list]
-    if crossings_fn is None and weekly_fn is None:
+    rhos, reqs = _checked_lists(rho_deg_list, requirement_list)
+    mission_days = _checked_mission_days(mission_days)
+    from planner.scanning import ScanningStrategy, load_strategy
+
+    if not isinstance(strategy, ScanningStrategy):
+        strategy = load_strategy(strategy)
+    custom = crossings_fn is not None or weekly_fn is not None
+    catalog, instrument, model = _checked_inputs(
+        catalog, instrument, model, rhos, reqs, custom=custom
+    )
+    if not custom:
         data = prepare_sky(catalog, instrument)
     else:
         data = (catalog, instrument)
@@ -173,6 +209,35 @@ def evaluate_strategy(
         complete = np.broadcast_to(complete_weeks(mission_days), shape)
     labels = pd.DataFrame([strategy_labels(strategy)])
     return weekly_frame(labels, counts[None], np.asarray(complete)[None], rhos, reqs)
+
+
+def _checked_inputs(catalog, instrument, model, rhos, reqs, *, custom: bool, progress=None):
+    """``(catalog, instrument, model)`` of a sweep, checked as plan_weekly checks them.
+
+    ``custom``: a user's crossing finder or weekly counter takes the catalogue, the
+    instrument and the model, so those need only be what it reads (a stand-in instrument
+    or model is passed through; None is still refused or loaded).
+    """
+    from planner import channels as _channels
+    from planner.availability import catalog_frame, resolve_model
+    from planner.instrument import PLANNING_ATTRIBUTES, as_instrument
+
+    # a path, a DataFrame or an astropy Table, checked as plan_weekly checks it
+    catalog, path = catalog_frame(catalog, "catalog")
+    instrument = as_instrument(
+        instrument, "instrument", needs=() if custom else PLANNING_ATTRIBUTES
+    )
+    if not custom:
+        _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
+    model = resolve_model(
+        model,
+        instrument,
+        progress,
+        rho_deg=rhos,
+        requirement_arcmin=reqs,
+        callable_model=not custom,
+    )
+    return catalog, instrument, model
 
 
 def _report_progress(progress, total: int):
@@ -195,19 +260,52 @@ def _report_progress(progress, total: int):
 # the sweep
 # --------------------------------------------------------------------------------------
 def _checked_lists(rho_deg_list, requirement_list) -> tuple[list[float], list[float]]:
-    from catalog.quantities import values_in
+    """The rolls and requirements of a sweep, checked (:func:`planner.params.number_list`),
+    each value kept once in the order given."""
+    from planner import params
 
-    rho_deg_list = values_in(rho_deg_list, "deg", "rho_deg_list")
-    requirement_list = values_in(requirement_list, "arcmin", "requirement_list")
-    rhos = [float(r) + 0.0 for r in rho_deg_list]  # (-0 is 0)
-    reqs = [float(r) for r in requirement_list]
-    if not rhos:
-        raise InputError("--rho: no roll angle given; expected at least one value in deg")
-    if not reqs:
-        raise InputError("--requirement-arcmin: no requirement given; expected at least one")
-    if any(r <= 0 for r in reqs):
-        raise InputError("--requirement-arcmin: expected positive values in arcmin")
+    rhos = params.number_list(
+        rho_deg_list, "rho_deg_list", unit="deg", lo=-90, hi=90, what="roll angle"
+    )
+    reqs = params.number_list(
+        requirement_list, "requirement_list", unit="arcmin", lo=0, lo_open=True, what="requirement"
+    )
+    rhos = [r + 0.0 for r in rhos]  # (-0 is 0)
     return list(dict.fromkeys(rhos)), list(dict.fromkeys(reqs))
+
+
+def _strategy_list(strategies) -> list:
+    """A sweep's strategies as a list of ScanningStrategy: names, TOML files and
+    ``module:Class`` strings loaded; one strategy (or one name) is a list of one."""
+    import os as _os
+
+    from planner.scanning import ScanningStrategy, load_strategy
+
+    if isinstance(strategies, ScanningStrategy | str | _os.PathLike):
+        strategies = [strategies]
+    try:
+        items = list(strategies)
+    except TypeError:
+        raise InputError(
+            f"strategies: got {strategies!r:.60} ({type(strategies).__name__}); expected a "
+            "list of strategies (ScanningStrategy objects, names, TOML files or module:Class)"
+        ) from None
+    if not items:
+        raise InputError("strategies: no strategy to evaluate")
+    return [s if isinstance(s, ScanningStrategy) else load_strategy(s) for s in items]
+
+
+def _checked_mission_days(mission_days) -> float:
+    from planner import params
+
+    return params.number(
+        mission_days,
+        "mission_days",
+        unit="day",
+        lo=0,
+        lo_open=True,
+        expected="a positive number of days",
+    )
 
 
 def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_weeks) -> dict:
@@ -226,9 +324,10 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
         old = None
         if not manifest_path.exists():
             raise InputError(
-                f"--resume: {parts_dir} holds part files but no manifest.json, so they "
-                "cannot be matched to these inputs; expected the folder of an earlier sweep "
-                "(its manifest.json beside the parts): run without --resume to start afresh"
+                f"resume=True (--resume): {parts_dir} holds part files but no manifest.json, "
+                "so they cannot be matched to these inputs; expected the folder of an earlier "
+                "sweep (its manifest.json beside the parts): run without resume to start "
+                "afresh"
             )
         if manifest_path.exists():
             try:
@@ -237,18 +336,18 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
                 old = None
             if not isinstance(old, dict):
                 raise InputError(
-                    f"--resume: {manifest_path} is unreadable (truncated or not pointcal's), "
-                    "so the part files beside it cannot be matched to these inputs; "
-                    "expected the manifest a sweep writes: run without --resume to start "
-                    "afresh"
+                    f"resume=True (--resume): {manifest_path} is unreadable (truncated or not "
+                    "pointcal's), so the part files beside it cannot be matched to these "
+                    "inputs; expected the manifest a sweep writes: run without resume to "
+                    "start afresh"
                 )
         if old != fingerprint:
             diff = sorted(k for k in fingerprint if (old or {}).get(k) != fingerprint[k])
             raise InputError(
-                f"--resume: the part files in {parts_dir} were computed with other inputs "
-                f"(differs: {', '.join(diff) or 'manifest missing'}); expected the same "
-                "catalogue, instrument, model, --rho, --requirement-arcmin, "
-                "--mission-days and pointcal code, or run without --resume to start afresh"
+                f"resume=True (--resume): the part files in {parts_dir} were computed with "
+                f"other inputs (differs: {', '.join(diff) or 'manifest missing'}); expected "
+                "the same catalogue, instrument, model, rolls, requirements, mission length "
+                "and pointcal code, or run without resume to start afresh"
             )
     atomic_write_text(manifest_path, json.dumps(fingerprint, indent=2))
     out = {}
@@ -262,8 +361,8 @@ def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_we
 
 
 def run_sweep(
-    catalog: pd.DataFrame,
-    strategies: Sequence,
+    catalog,
+    strategies,
     instrument,
     model,
     *,
@@ -289,12 +388,19 @@ def run_sweep(
         The calibrator catalogue (``attrs["sky"]`` or ``provenance["sky"]`` says whether it
         is synthetic; the instrument's channel sets the flux column used); a file is read
         and a frame checked as :func:`planner.availability.plan_weekly` does.
-    strategies : sequence of ScanningStrategy
-        E.g. :func:`sinusoidal_grid`. Keys (:func:`strategy_key`) must be unique.
-    instrument : Instrument
-    model : UsabilityModel
-    rho_deg_list, requirement_list : sequence of float
-        Roll angles (deg) and roll-error requirements (arcmin) to evaluate.
+    strategies : sequence of ScanningStrategy or str, or one of them
+        E.g. :func:`sinusoidal_grid`; a name, TOML file or ``module:Class`` is loaded
+        (:func:`planner.scanning.load_strategy`), and a single strategy or name is a list
+        of one. Keys (:func:`strategy_key`) must be unique.
+    instrument : Instrument or str
+        An instrument, preset name or TOML file.
+    model : UsabilityModel, callable, path or None
+        As for :func:`planner.availability.plan_weekly`; None: the instrument's cached
+        model covering ``rho_deg_list`` and ``requirement_list`` (simulated on first use:
+        minutes; cached afterwards).
+    rho_deg_list, requirement_list : sequence of float, array or Quantity
+        Roll angles (deg, ``|rho| <= 90``) and roll-error requirements (arcmin, > 0) to
+        evaluate; a single number is a list of one, a value given twice is evaluated once.
     out_dir : path-like
         Output folder (``parts/``, ``sweep.parquet``, ``sweep_weekly.parquet``,
         ``sweep.json``, ``report.html``).
@@ -325,9 +431,19 @@ def run_sweep(
     Raises
     ------
     InputError
-        Empty lists, duplicate strategies, or a resume over parts made with other inputs.
+        A bad catalogue, strategy, instrument, model or list (naming the parameter),
+        duplicate strategies, or a resume over parts made with other inputs.
     ServiceError
         Scheduler unreachable.
+
+    Notes
+    -----
+    With ``scheduler=None`` the sweep starts a Dask ``LocalCluster``, whose worker
+    processes are started by re-importing the calling script (the ``spawn`` start
+    method): as for any LocalCluster user, a script must guard its call with
+    ``if __name__ == "__main__":``, or each worker runs the script's top level again (a
+    sweep per worker, or an error about bootstrapping).  Notebooks and the CLI need
+    nothing.
 
     Examples
     --------
@@ -335,18 +451,21 @@ def run_sweep(
     ...                 rho_deg_list=[0.0], requirement_list=[4.4],
     ...                 out_dir="reports/sweep")  # doctest: +SKIP
     >>> res.summary["by_rho_requirement"][0]["weekly_min"]  # doctest: +SKIP
+
+    In a script::
+
+        if __name__ == "__main__":
+            run_sweep(cat, strategies, inst, model, rho_deg_list=[0.0],
+                      requirement_list=[4.4], out_dir="reports/sweep")
     """
     t0 = time.perf_counter()
     rho_deg_list, requirement_list = _checked_lists(rho_deg_list, requirement_list)
-    from catalog.quantities import value_in
+    mission_days = _checked_mission_days(mission_days)
+    if n_workers is not None:
+        from planner import params
 
-    mission_days = value_in(mission_days, "day", "mission_days")
-    from planner.scanning import ScanningStrategy, load_strategy
-
-    # names, TOML files and module:Class strings as load_strategy reads them
-    strategies = [s if isinstance(s, ScanningStrategy) else load_strategy(s) for s in strategies]
-    if not strategies:
-        raise InputError("strategies: no strategy to evaluate")
+        n_workers = int(params.number(n_workers, "n_workers", lo=1, integer=True))
+    strategies = _strategy_list(strategies)
     keys = [strategy_key(s) for s in strategies]
     dup = sorted(k for k, n in Counter(keys).items() if n > 1)
     if dup:
@@ -361,15 +480,17 @@ def run_sweep(
         complete_weeks(mission_days), (len(rho_deg_list), len(requirement_list), n_weeks)
     )
 
-    from planner import channels as _channels
-    from planner.availability import catalog_frame
-    from planner.instrument import as_instrument
-
-    # a path, a DataFrame or an astropy Table, checked as plan_weekly checks it
-    catalog, path = catalog_frame(catalog)
-    instrument = as_instrument(instrument) if isinstance(instrument, str) else instrument
-    if crossings_fn is None and weekly_fn is None:
-        _channels.require_flux_columns(catalog, instrument, where=path, positions=True)
+    custom = crossings_fn is not None or weekly_fn is not None
+    catalog, instrument, model = _checked_inputs(
+        catalog,
+        instrument,
+        model,
+        rho_deg_list,
+        requirement_list,
+        custom=custom,
+        # a rich display shows a model being built; a callable counts strategies only
+        progress=progress if hasattr(progress, "add_task") else None,
+    )
     catalog = usable_sources(catalog, instrument, model)
     out = ensure_writable_dir(out_dir)
     parts_dir = ensure_writable_dir(out / "parts")
@@ -428,6 +549,12 @@ def run_sweep(
 
         # ecliptic and galactic coordinates once, not once per strategy on the workers
         data = (with_coordinates(catalog), instrument) if todo else None
+        if data is not None and crossings_fn is None:
+            from planner.availability import remember_checked
+
+            # rows of a checked catalogue and coordinates computed from its ra/dec: checked
+            # (compute_crossings skips its checks in this process; each worker pays once)
+            remember_checked(data[0])
     args = (rho_deg_list, requirement_list, float(mission_days), start, crossings_fn, weekly_fn)
     t_start, c_start = time.perf_counter(), time.process_time()
     if todo and scheduler == "synchronous":

@@ -76,7 +76,9 @@ def connect(scheduler=None, *, n_workers: int | None = None):
     if scheduler is None:
         n = int(n_workers or os.cpu_count() or 1)
         if n < 1:
-            raise InputError(f"--workers: expected a positive number of workers, got {n}")
+            raise InputError(
+                f"n_workers (--workers): got {n}; expected a positive number of workers"
+            )
         # Ctrl-C (or `timeout -s INT`) reaches the whole process group: worker processes
         # that inherit an ignored SIGINT (Python keeps SIG_IGN across spawn) stay quiet, and
         # this process saves what finished and closes the cluster cleanly.

@@ -344,7 +344,7 @@ def test_without_resume_old_parts_are_replaced(tmp_path, monkeypatch):
 
 
 def test_bad_lists(tmp_path):
-    with pytest.raises(InputError, match="--requirement-arcmin"):
+    with pytest.raises(InputError, match="^requirement_list: got -1.0"):
         sweep.run_sweep(
             tiny_catalog(),
             grid(),
