@@ -269,7 +269,7 @@ def catalog_frame(catalog, name: str = "catalog") -> tuple[pd.DataFrame, str | N
         return load_catalog(catalog), str(catalog)
     from catalog.checks import as_frame, check_calibrator_values  # noqa: PLC0415
 
-    given = as_frame(catalog, name)
+    given = as_frame(catalog, name, path_ok=True)
     path = given.attrs.get("path")
     key = _content_key(given)
     if key in _CHECKED:

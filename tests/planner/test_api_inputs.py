@@ -171,7 +171,7 @@ def test_compute_crossings_takes_a_path_and_a_table(cat, cat_path, inst):
     for given in (cat_path, str(cat_path), Table.from_pandas(cat)):
         got = cx.compute_crossings(given, "ecliptic", inst, mission_days=DAYS)
         pd.testing.assert_frame_equal(got.reset_index(drop=True), ref, check_dtype=False)
-    with pytest.raises(InputError, match=r"^catalog_df: got int"):
+    with pytest.raises(InputError, match=r"^catalog_df: got int; .* or a file path$"):
         cx.compute_crossings(5, "ecliptic", inst, mission_days=DAYS)
 
 
