@@ -602,14 +602,7 @@ def plan_weekly(
         optional=True,
         expected="a positive number of arcmin",
     )
-    mission_days = params.number(
-        mission_days,
-        "mission_days",
-        unit="day",
-        lo=0,
-        lo_open=True,
-        expected="a positive number of days",
-    )
+    mission_days = params.mission_days(mission_days)
     snr_min = params.number(
         snr_min, "snr_min", lo=0, optional=True, expected="a signal-to-noise ratio >= 0"
     )

@@ -612,14 +612,7 @@ def compute_crossings(
     from planner.availability import catalog_frame
     from planner.instrument import PLANNING_ATTRIBUTES, as_instrument
 
-    mission_days = params.number(
-        mission_days,
-        "mission_days",
-        unit="day",
-        lo=0,
-        lo_open=True,
-        expected="a positive number of days",
-    )
+    mission_days = params.mission_days(mission_days)
     reach_arcmin = params.number(
         reach_arcmin,
         "reach_arcmin",

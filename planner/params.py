@@ -188,6 +188,11 @@ def number_list(
     return out
 
 
+def mission_days(value, name: str = "mission_days") -> float:
+    """A mission length: a positive number of days (a time Quantity converted)."""
+    return number(value, name, unit="day", lo=0, lo_open=True, expected="a positive number of days")
+
+
 def seed(value, name: str = "seed") -> int:
     """A random seed: an int (or numpy integer) in ``[0, 2**63)``.
 
@@ -207,4 +212,4 @@ def seed(value, name: str = "seed") -> int:
     return int(value)
 
 
-__all__ = ["SEED_LIMIT", "number", "number_list", "seed"]
+__all__ = ["SEED_LIMIT", "mission_days", "number", "number_list", "seed"]

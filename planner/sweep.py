@@ -298,14 +298,7 @@ def _strategy_list(strategies) -> list:
 def _checked_mission_days(mission_days) -> float:
     from planner import params
 
-    return params.number(
-        mission_days,
-        "mission_days",
-        unit="day",
-        lo=0,
-        lo_open=True,
-        expected="a positive number of days",
-    )
+    return params.mission_days(mission_days)
 
 
 def _reusable_parts(parts_dir, fingerprint: dict, resume: bool, rhos, reqs, n_weeks) -> dict:
