@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from catalog.errors import InputError
-from planner._warnings import CacheNotWritten
+from planner._light import CacheNotWritten
 from planner.usability_model import FORMAT_VERSION, OutsideGridError, UsabilityModel
 
 __all__ = [

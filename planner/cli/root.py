@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             # the library's own notes (a cache it could not write) as one plain line
             # (from the module that defines it: planner.usability would import numpy
             # before `--help` needs anything)
-            from planner._warnings import CacheNotWritten
+            from planner._light import CacheNotWritten
 
             # (shown as a note even under PYTHONWARNINGS=error: it is not a failure)
             warnings.simplefilter("always", CacheNotWritten)

@@ -1,4 +1,4 @@
-"""The library's warning classes, in a module that imports nothing.
+"""Classes the CLI needs before any command runs, in a module that imports nothing.
 
 :class:`CacheNotWritten` belongs to :mod:`planner.usability` (and is imported from there),
 but the CLI's root installs its handler before any command runs, and importing
