@@ -48,7 +48,8 @@ def simulate(
     snr: str = typer.Option(
         None,
         "--snr",
-        help="SNR list, e.g. 50,100,200,400 (default: 5 to 400, ten nodes per octave).",
+        help="SNR list, e.g. 50,100,200,400 (default: 5 to 400, ten nodes per octave, then "
+        "three per octave to 25,600).",
     ),
     rho: str = typer.Option(
         "-4:4:0.5", "--rho", help="Roll angles (deg): a list, or a range like -4:4:0.5."
