@@ -83,10 +83,11 @@ def parse_float_list(text: str, name: str) -> list[float]:
                 a, b, step = parts
                 if not all(math.isfinite(x) for x in parts):
                     raise ValueError
-                n = math.floor((b - a) / step + 1e-9) + 1
-                if n > MAX_LIST_VALUES:
-                    too_many = n
+                span = (b - a) / step  # (infinite for ends near the float limit)
+                if not math.isfinite(span) or span + 1 > MAX_LIST_VALUES:
+                    too_many = math.floor(span) + 1 if math.isfinite(span) else math.inf
                     raise ValueError
+                n = math.floor(span + 1e-9) + 1
                 # in decimal: 0:1:0.1 gives 0.3 as typed, not 0.30000000000000004 (the
                 # value labels a sweep's rows and keys its part files)
                 a_dec, step_dec = (Decimal(x.strip()) for x in item.split(":")[::2])
@@ -97,8 +98,9 @@ def parse_float_list(text: str, name: str) -> list[float]:
                     raise ValueError
         except ValueError:
             if too_many:
+                count = "too many" if too_many > 10**9 else f"{too_many:,}"
                 raise UsageError(
-                    f"{name}: {item!r} expands to {too_many:,} values; expected at most "
+                    f"{name}: {item!r} expands to {count} values; expected at most "
                     f"{MAX_LIST_VALUES:,} (use a coarser step)"
                 ) from None
             raise UsageError(

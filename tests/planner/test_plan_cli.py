@@ -333,3 +333,14 @@ def test_a_mission_shorter_than_a_week_says_its_figures_are_the_partial_week(
     )
     s = json.loads((out / "summary.json").read_text())
     assert s["weekly_min"] == s["weekly_max"] == pytest.approx(s["total"])
+
+
+@pytest.mark.parametrize("text", ["-1e308:1e308:1", "0:1:1e-300", "0:1e6:1"])
+def test_a_range_too_long_to_expand_is_a_usage_error(text):
+    # ends near the float limit made the count infinite: an internal error, not a message
+    from catalog.errors import UsageError
+    from planner.cli._common import MAX_LIST_VALUES, parse_float_list
+
+    with pytest.raises(UsageError, match=rf"--rho: .* expected at most {MAX_LIST_VALUES:,}"):
+        parse_float_list(text, "--rho")
+    assert parse_float_list("0:1:0.5", "--rho") == [0.0, 0.5, 1.0]
