@@ -24,6 +24,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import os
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -272,8 +273,11 @@ def catalog_frame(catalog, name: str = "catalog") -> tuple[pd.DataFrame, str | N
     given = as_frame(catalog, name, path_ok=True)
     path = given.attrs.get("path")
     key = _content_key(given)
-    if key in _CHECKED:
-        _CHECKED.move_to_end(key)
+    with _CHECKED_LOCK:  # (plans may run in threads: the record is shared)
+        seen = key in _CHECKED
+        if seen:
+            _CHECKED.move_to_end(key)
+    if seen:
         out = given.copy(deep=False)
         out.attrs = dict(given.attrs)
         return out, path
@@ -288,6 +292,7 @@ def catalog_frame(catalog, name: str = "catalog") -> tuple[pd.DataFrame, str | N
 #: _CHECKED_MAX: see :func:`catalog_frame`.
 _CHECKED: collections.OrderedDict[bytes, None] = collections.OrderedDict()
 _CHECKED_MAX = 32
+_CHECKED_LOCK = threading.Lock()
 
 
 def remember_checked(df: pd.DataFrame) -> None:
@@ -298,10 +303,11 @@ def remember_checked(df: pd.DataFrame) -> None:
     its rows, coordinate columns computed from its ``ra/dec``).
     """
     key = _content_key(df)
-    _CHECKED[key] = None
-    _CHECKED.move_to_end(key)
-    while len(_CHECKED) > _CHECKED_MAX:
-        _CHECKED.popitem(last=False)
+    with _CHECKED_LOCK:
+        _CHECKED[key] = None
+        _CHECKED.move_to_end(key)
+        while len(_CHECKED) > _CHECKED_MAX:
+            _CHECKED.popitem(last=False)
 
 
 def _content_key(df: pd.DataFrame) -> bytes:
