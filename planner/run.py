@@ -142,7 +142,7 @@ def run_main(
     """
     t0 = time.perf_counter()
     if sky not in SKIES:
-        raise InputError(f"--sky: got {sky!r}; expected one of {', '.join(SKIES)}")
+        raise InputError(f"sky (--sky): got {sky!r}; expected one of {', '.join(SKIES)}")
     from planner.availability import load_catalog, plan_weekly, write_weekly_outputs
     from planner.instrument import Instrument
     from planner.scanning import Ecliptic
