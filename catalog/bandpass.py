@@ -146,14 +146,17 @@ def _clean(name, nu_c_hz, nu_hz, tr, source) -> Bandpass:
 def _planck_channel(freq_ghz) -> int:
     """The HFI channel (GHz, an int of PLANCK_CHANNELS_GHZ) that ``freq_ghz`` names, exactly."""
     f = value_in(freq_ghz, "GHz", "freq_ghz")
+    if isinstance(f, np.ndarray | np.generic) and np.ndim(f) == 0 and f.dtype.kind in "iuf":
+        f = float(f)  # (a 0-d array or numpy scalar, e.g. from a table cell)
     expected = (
         f"expected one of the available channels {', '.join(map(str, PLANCK_CHANNELS_GHZ))} GHz"
     )
     if isinstance(f, bool) or not isinstance(f, numbers.Real) or not math.isfinite(f):
         raise InputError(f"freq_ghz: got {freq_ghz!r}; {expected} (a number or a Quantity)")
     for ch in PLANCK_CHANNELS_GHZ:
-        # the tolerance only absorbs unit-conversion round-off (0.857 THz -> 857.0000000000001)
-        if abs(f - ch) <= 1e-9 * ch:
+        # the tolerance only absorbs round-off (0.857 THz -> 857.0000000000001; a float32
+        # Quantity converted: 857.00005), not a neighbouring frequency (857.5 is refused)
+        if abs(f - ch) <= 1e-6 * ch:
             return ch
     raise InputError(f"freq_ghz: got {freq_ghz!r}, not an available channel; {expected}")
 

@@ -253,6 +253,18 @@ def _pointcal_marks(meta: dict) -> dict:
         prov = json.loads(up["PROVJSON"]) if "PROVJSON" in up else None
     except (TypeError, ValueError):
         prov = None
+    if prov is None:
+        # a pointcal CSV read with Table.read(..., comment="#"): its "# provenance: {...}"
+        # line is among the comments
+        comments = up.get("COMMENTS")
+        for line in comments if isinstance(comments, list | tuple) else ():
+            text = str(line).strip()
+            if text.startswith("provenance: "):
+                try:
+                    prov = json.loads(text[len("provenance: ") :])
+                except ValueError:
+                    prov = None
+                break
     if isinstance(prov, dict):
         out["provenance"] = prov
     sky = str(up.get("SKY", "")).strip().lower()

@@ -369,10 +369,24 @@ def write_catalog(
         )
     out_path = check_path(out_dir, "out_dir")
     created = _missing_ancestors(out_path)
-    out = ensure_writable_dir(out_path)
+    try:
+        out = ensure_writable_dir(out_path)
+    except BaseException:
+        # (mkdir made the parents, then failed on the last one: they go too)
+        _remove_empty(created)
+        raise
     targets: dict[str, Path] = {f: out / f"{CATALOG_STEM}{FORMATS[f]}" for f in formats}
     if flagged is not None:
         targets["flagged"] = out / FLAGGED_NAME
+    # a target that is a folder would fail its rename after others were renamed: refused
+    # before anything is written, so the set is whole or untouched
+    taken = [p for p in targets.values() if p.is_dir()]
+    if taken:
+        _remove_empty(created)
+        raise OutputError(
+            f"output folder {out}: {taken[0]} is a folder; expected a file name free for the "
+            "catalogue (remove or rename that folder); no file was written"
+        )
     try:
         with contextlib.ExitStack() as stack:
             tmps = {k: stack.enter_context(atomic_path(p)) for k, p in targets.items()}
@@ -382,10 +396,7 @@ def write_catalog(
                 else:
                     _WRITERS[k](df, tmp, provenance)
     except BaseException as exc:
-        # the folders this call made, left empty, go too (deepest first)
-        for d in created:
-            with contextlib.suppress(OSError):
-                d.rmdir()
+        _remove_empty(created)
         if isinstance(exc, OSError):
             raise OutputError(
                 f"output folder {out}: cannot write the catalogue ({exc.strerror or exc}); "
@@ -393,6 +404,13 @@ def write_catalog(
             ) from None
         raise
     return targets
+
+
+def _remove_empty(created) -> None:
+    """The folders a failed write made, left empty, go too (deepest first)."""
+    for d in created:
+        with contextlib.suppress(OSError):
+            d.rmdir()
 
 
 # ----------------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ can be matched to a release (and, in development, to a commit).
 
 from __future__ import annotations
 
+import os
 import subprocess
 from functools import lru_cache
 from pathlib import Path
@@ -43,6 +44,8 @@ def git_commit() -> str | None:
         dirty = subprocess.run(
             ["git", "-C", str(_ROOT), "status", "--porcelain", "--untracked-files=no"],
             capture_output=True, text=True, timeout=10, check=True,
+            # (status refreshes the index under a lock: a commit at that moment would fail)
+            env={**os.environ, "GIT_OPTIONAL_LOCKS": "0"},
         ).stdout.strip()  # fmt: skip
     except (OSError, subprocess.SubprocessError):
         return None  # no git executable, or not a repository after all

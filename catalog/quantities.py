@@ -27,6 +27,12 @@ def value_in(x, unit: str, name: str):
     InputError
         ``x`` is a Quantity whose unit cannot be converted to ``unit``.
     """
+    if (
+        getattr(x, "unit", None) is not None
+        and hasattr(x, "quantity")
+        and not hasattr(x, "to_value")
+    ):
+        x = x.quantity  # an astropy table Column with a unit: its values in that unit
     if x is None or not (hasattr(x, "unit") and hasattr(x, "to_value")):
         return x
     import astropy.units as u

@@ -114,7 +114,7 @@ def stellar_mask(df: pd.DataFrame) -> np.ndarray:
     from catalog.checks import as_frame
 
     df = as_frame(df, "stellar_mask(df)", path_ok=False)
-    _require(df, ("fnu_12", "fnu_25", "fnu_60", "fnu_100"), "stellar_controls")
+    _require(df, ("fnu_12", "fnu_25", "fnu_60", "fnu_100"), "stellar_mask")
     with np.errstate(invalid="ignore"):
         m = (
             (_log_ratio(df["fnu_100"], df["fnu_60"]) <= STELLAR_LOG_100_60_MAX)

@@ -365,3 +365,28 @@ def test_bandpass_methods_take_quantities():
         bp.band_flux_jy(spec * u.K)
     with pytest.raises(InputError, match="t_k"):
         bp.greybody_factor(20 * u.Jy, 2.0)
+
+
+def test_a_table_column_with_a_unit_is_converted_like_a_quantity():
+    # Tables are taken across the API: t["fnu_60"] or t["ra"] keeps its unit
+    from astropy.table import Column
+
+    from catalog.quantities import value_in
+    from planner import geometry
+
+    np.testing.assert_allclose(value_in(Column([60.0], unit="arcmin"), "deg", "x"), [1.0])
+    np.testing.assert_allclose(
+        geometry.radec_to_vec(Column([np.pi / 2], unit="rad"), 0.0), [[0.0, 1.0, 0.0]], atol=1e-12
+    )
+    assert value_in(Column([60.0]), "deg", "x")[0] == 60.0  # (no unit: taken as it is)
+
+
+def test_the_bandpass_takes_round_off_and_numpy_scalars_not_neighbours():
+    from catalog.bandpass import load_planck_bandpass
+
+    ref = load_planck_bandpass(857).nu_c_hz
+    f32 = u.Quantity(857, u.GHz, dtype=np.float32).to(u.THz)  # 0.85700005 THz
+    assert load_planck_bandpass(f32).nu_c_hz == ref
+    assert load_planck_bandpass(np.array(857)).nu_c_hz == ref
+    with pytest.raises(InputError, match="not an available channel"):
+        load_planck_bandpass(857.5)

@@ -9,7 +9,7 @@ import pytest
 from astropy.table import Table
 
 from catalog import build, counts, export, selection
-from catalog.errors import InputError
+from catalog.errors import InputError, OutputError
 from catalog.export import read_catalog, write_catalog
 
 
@@ -337,3 +337,22 @@ def test_the_cli_prints_a_note_for_too_few_draws(capsys, tmp_path, monkeypatch, 
         ["catalog", "build", "--sky", "synthetic", "--mc", "50", "--out", str(tmp_path / "p")]
     )
     assert rc == 0 and "note:" not in capsys.readouterr().err
+
+
+def test_a_write_refused_before_anything_is_renamed_leaves_the_old_set(small, tmp_path):
+    # a target that is a folder failed its rename after the others were in place (a mixed
+    # set, said to be "no file written"); refused first now, the old set untouched
+    out = tmp_path / "old"
+    write_catalog(small.catalog, out, provenance=small.provenance, formats=("parquet", "vot"))
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / "calibrators.csv").mkdir()
+    with pytest.raises(OutputError, match="calibrators.csv is a folder"):
+        write_catalog(small.catalog, out, provenance=small.provenance)
+    after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert after == before
+
+
+def test_a_folder_that_cannot_be_made_leaves_no_parents(small, tmp_path):
+    with pytest.raises(OutputError):
+        write_catalog(small.catalog, tmp_path / "newparent" / ("x" * 300), provenance={})
+    assert list(tmp_path.iterdir()) == []

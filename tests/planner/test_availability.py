@@ -469,7 +469,7 @@ def test_crossings_and_sweeps_take_names(inst, tmp_path):
     assert len(res.table) == 1 and res.table["strategy"].iloc[0] == "ecliptic"
 
 
-@pytest.mark.parametrize("fmt", ["fits", "vot"])
+@pytest.mark.parametrize("fmt", ["fits", "vot", "csv"])
 def test_a_synthetic_catalogue_read_with_table_read_stays_synthetic(
     inst, quick_model, tmp_path, fmt
 ):
@@ -486,7 +486,8 @@ def test_a_synthetic_catalogue_read_with_table_read_stays_synthetic(
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # (astropy's unit notes on reading)
-        table = Table.read(paths[fmt])
+        kw = {"format": "ascii.csv", "comment": "#"} if fmt == "csv" else {}
+        table = Table.read(paths[fmt], **kw)
     res = av.plan_weekly(table, "ecliptic", inst, quick_model, mission_days=14.0)
     assert res.summary["sky"] == "synthetic" and "SYNTHETIC SKY" in res.provenance["label"]
     out = av.write_weekly_outputs(res, tmp_path / "plan")
