@@ -272,9 +272,12 @@ def catalog_frame(catalog, name: str = "catalog") -> tuple[pd.DataFrame, str | N
 
     given = as_frame(catalog, name, path_ok=True)
     path = given.attrs.get("path")
-    key = _content_key(given)
+    try:
+        key = _content_key(given)
+    except Exception:  # noqa: BLE001 - a dtype the digest cannot read: checked in full
+        key = None
     with _CHECKED_LOCK:  # (plans may run in threads: the record is shared)
-        seen = key in _CHECKED
+        seen = key is not None and key in _CHECKED
         if seen:
             _CHECKED.move_to_end(key)
     if seen:
@@ -302,7 +305,10 @@ def remember_checked(df: pd.DataFrame) -> None:
     For frames made from a checked one in ways that keep every check true (a subset of
     its rows, coordinate columns computed from its ``ra/dec``).
     """
-    key = _content_key(df)
+    try:
+        key = _content_key(df)
+    except Exception:  # noqa: BLE001 - not recorded: checked again next time
+        return
     with _CHECKED_LOCK:
         _CHECKED[key] = None
         _CHECKED.move_to_end(key)
@@ -326,8 +332,9 @@ def _content_key(df: pd.DataFrame) -> bytes:
             h.update(np.ascontiguousarray(col.to_numpy()).view(np.uint8).data)
             continue
         arrow = getattr(col.array, "__arrow_array__", None)
+        arrow = arrow() if isinstance(col.array, pd.arrays.ArrowExtensionArray) else None
         if arrow is not None:  # Arrow strings: their buffers, no conversion
-            for chunk in arrow().chunks:
+            for chunk in getattr(arrow, "chunks", [arrow]):
                 h.update(f"{chunk.offset},{len(chunk)}".encode())
                 for buf in chunk.buffers():
                     h.update(b"-" if buf is None else memoryview(buf))

@@ -125,7 +125,10 @@ def number(
         raise InputError(f"{name}: got {_shown(value)} ({what}); expected {one}")
     if not isinstance(v, numbers.Real) or isinstance(v, bool | np.bool_):
         raise InputError(f"{name}: got {_shown(value)} ({type(value).__name__}); expected {want}")
-    x = float(v)
+    try:
+        x = float(v)
+    except OverflowError:  # (an int beyond the float range)
+        raise InputError(f"{name}: got a {len(str(v))}-digit number; expected {want}") from None
     bad = not np.isfinite(x)
     bad = bad or (lo is not None and (x <= lo if lo_open else x < lo))
     bad = bad or (hi is not None and (x >= hi if hi_open else x > hi))

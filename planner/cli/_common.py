@@ -84,10 +84,10 @@ def parse_float_list(text: str, name: str) -> list[float]:
                 if not all(math.isfinite(x) for x in parts):
                     raise ValueError
                 span = (b - a) / step  # (infinite for ends near the float limit)
-                if not math.isfinite(span) or span + 1 > MAX_LIST_VALUES:
-                    too_many = math.floor(span) + 1 if math.isfinite(span) else math.inf
+                n = math.floor(span + 1e-9) + 1 if math.isfinite(span) else math.inf
+                if n > MAX_LIST_VALUES:
+                    too_many = n
                     raise ValueError
-                n = math.floor(span + 1e-9) + 1
                 # in decimal: 0:1:0.1 gives 0.3 as typed, not 0.30000000000000004 (the
                 # value labels a sweep's rows and keys its part files)
                 a_dec, step_dec = (Decimal(x.strip()) for x in item.split(":")[::2])

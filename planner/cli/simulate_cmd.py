@@ -111,7 +111,16 @@ def simulate(
         (max_repointings, "--max-repointings"),
     ):
         _common.check_number(value, name, lo=1, integer=True)
-    _common.check_number(requirement_arcmin, "--requirement-arcmin", lo=0, lo_open=True)
+    from planner.simulation import DEFAULT_REQUIREMENT_AXIS
+
+    # (the model tabulates P_use on this axis: a default requirement beyond it would be
+    # refused by every plan that uses the model)
+    _common.check_number(
+        requirement_arcmin,
+        "--requirement-arcmin",
+        lo=min(DEFAULT_REQUIREMENT_AXIS),
+        hi=max(DEFAULT_REQUIREMENT_AXIS),
+    )
     optional = {
         "snr": None if snrs is None else tuple(snrs),
         "realisations": realisations,

@@ -375,3 +375,24 @@ def test_run_sweep_refuses_bad_input_naming_the_python_parameter(cat, inst, tmp_
 def test_run_sweep_tells_scripts_to_guard_the_cluster():
     doc = sweep.run_sweep.__doc__
     assert 'if __name__ == "__main__":' in doc and "LocalCluster" in doc
+
+
+def test_catalogues_with_nullable_columns_are_planned(cat, inst, tmp_path):
+    # pandas' nullable arrays (convert_dtypes, a masked integer column of a FITS table)
+    # have __arrow_array__ but are not Arrow-backed: the content digest crashed on them
+    from astropy.table import MaskedColumn
+
+    base = cx.compute_crossings(cat, Ecliptic(), inst, mission_days=30.0)
+    nullable = cat.convert_dtypes().assign(flag=pd.array([1, None] * (len(cat) // 2), "Int64"))
+    assert len(cx.compute_crossings(nullable, Ecliptic(), inst, mission_days=30.0)) == len(base)
+    table = Table.from_pandas(cat)
+    table["flag"] = MaskedColumn(np.arange(len(cat)), mask=np.arange(len(cat)) % 2 == 0)
+    assert len(cx.compute_crossings(table, Ecliptic(), inst, mission_days=30.0)) == len(base)
+    path = tmp_path / "nullable.parquet"
+    nullable.to_parquet(path)
+    assert len(av.load_catalog(path)) == len(cat)
+
+
+def test_an_integer_beyond_the_float_range_is_an_input_error():
+    with pytest.raises(InputError, match="rho_deg: got a 401-digit number"):
+        params.number(10**400, "rho_deg")

@@ -329,7 +329,8 @@ def test_passages_brighter_than_the_top_snr_are_counted_and_warned(inst, quick_m
     text = av.above_top_snr_warning(res)
     assert f"{n:,} of {len(x):,} passages are brighter" in text and "(160)" in text
     assert [str(w.message) for w in seen if w.category is av.ModelRangeWarning] == [text]
-    assert av.above_top_snr_warning(plain) is None or st["n_passages_above_top_snr"] > 0
+    n_plain = int((x["snr"] > top).sum())
+    assert (av.above_top_snr_warning(plain) is None) == (n_plain == 0)
 
 
 class _CutTop:

@@ -344,3 +344,5 @@ def test_a_range_too_long_to_expand_is_a_usage_error(text):
     with pytest.raises(UsageError, match=rf"--rho: .* expected at most {MAX_LIST_VALUES:,}"):
         parse_float_list(text, "--rho")
     assert parse_float_list("0:1:0.5", "--rho") == [0.0, 0.5, 1.0]
+    # exactly the limit, with an end off the step grid: accepted
+    assert len(parse_float_list("0:9999.5:1", "--rho")) == MAX_LIST_VALUES

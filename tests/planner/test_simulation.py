@@ -536,3 +536,11 @@ def test_settings_convert_error_quantities_and_refuse_bad_numbers(inst):
                      (dict(phase_err_arcmin=1 * u.s), "phase_err_arcmin")):  # fmt: skip
         with pytest.raises(InputError, match=name):
             small(**kw)
+
+
+def test_cli_requirement_off_the_axis_names_the_flag(tmp_path, capsys):
+    # the model tabulates 0.1-15': the CLI says so in its own terms, before simulating
+    argv = ["simulate", "--out", str(tmp_path / "s"), "--requirement-arcmin", "20"]
+    rc, _, err = _run(argv, capsys)
+    assert rc != 0 and "--requirement-arcmin: got 20.0; expected a number in [0.1, 15]" in err
+    assert not (tmp_path / "s").exists()
