@@ -98,7 +98,7 @@ def parse_float_list(text: str, name: str) -> list[float]:
                     raise ValueError
         except ValueError:
             if too_many:
-                count = "too many" if too_many > 10**9 else f"{too_many:,}"
+                count = "too many" if too_many > 10**15 else f"{too_many:,}"
                 raise UsageError(
                     f"{name}: {item!r} expands to {count} values; expected at most "
                     f"{MAX_LIST_VALUES:,} (use a coarser step)"
