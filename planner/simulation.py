@@ -445,6 +445,22 @@ def _source_dir(omega0, psi):
     return np.stack([np.cos(omega0) * np.ones_like(psi), so * np.cos(psi), so * np.sin(psi)], -1)
 
 
+def signals_to_the_main_thread() -> None:
+    """Block SIGINT and SIGTERM in the calling (worker) thread.
+
+    The kernel hands a signal sent to the process to any thread that does not block it.
+    When a worker thread took a Ctrl-C, the main thread, waiting for the rolls, was
+    neither woken nor told (the interpreter notes the signal, but only the main thread can
+    run its handler, and it slept on a lock): the run went on to its end, minutes later.
+    A thread pool's ``initializer``: with the workers blocking them, the signals reach
+    the main thread, which raises ``KeyboardInterrupt`` at once.
+    """
+    import signal  # noqa: PLC0415
+
+    if hasattr(signal, "pthread_sigmask"):  # (POSIX)
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 def run_simulation(
     instrument,
     settings: SimulationSettings | None = None,
@@ -648,11 +664,18 @@ def _run_core(instrument, st, phases, step_arcmin, progress, workers=1) -> Simul
         for ir in range(RH):
             one_roll(ir)
     else:
-        from concurrent.futures import ThreadPoolExecutor  # noqa: PLC0415
+        from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait  # noqa: PLC0415
 
-        pool = ThreadPoolExecutor(max_workers=n_workers)
+        pool = ThreadPoolExecutor(max_workers=n_workers, initializer=signals_to_the_main_thread)
         try:
-            list(pool.map(one_roll, range(RH)))  # re-raises a worker's exception
+            pending = {pool.submit(one_roll, ir) for ir in range(RH)}
+            while pending:
+                # a bounded wait: the main thread comes back to the interpreter twice a
+                # second, where a Ctrl-C that reached it is raised (see
+                # signals_to_the_main_thread)
+                done, pending = wait(pending, timeout=0.5, return_when=FIRST_EXCEPTION)
+                for f in done:
+                    f.result()  # re-raises a worker's exception
         finally:
             # on an error or an interrupt: no new rolls, and the running ones stop at
             # their next SNR

@@ -544,3 +544,28 @@ def test_cli_requirement_off_the_axis_names_the_flag(tmp_path, capsys):
     rc, _, err = _run(argv, capsys)
     assert rc != 0 and "--requirement-arcmin: got 20.0; expected a number in [0.1, 15]" in err
     assert not (tmp_path / "s").exists()
+
+
+def test_the_roll_threads_leave_ctrl_c_to_the_main_thread(inst, monkeypatch):
+    # A Ctrl-C the kernel handed to a roll thread was noted but never raised: the main
+    # thread slept on the rolls' lock until the whole run ended (seen as a hang in CI,
+    # the child's stacks showing the main thread in Future.result). The roll threads
+    # block SIGINT and SIGTERM, so the kernel hands them to the main thread.
+    import signal
+    import threading
+
+    from planner import simulation
+
+    seen = {}
+    real = simulation.select_pairs
+
+    def recording(ctx):
+        seen[threading.get_ident()] = signal.pthread_sigmask(signal.SIG_BLOCK, [])
+        return real(ctx)
+
+    monkeypatch.setattr(simulation, "select_pairs", recording)
+    run_simulation(inst, small(rho_deg=(-1.0, 0.0, 1.0)), workers=2)
+    workers = {t: m for t, m in seen.items() if t != threading.main_thread().ident}
+    assert workers and all({signal.SIGINT, signal.SIGTERM} <= m for m in workers.values())
+    # and the main thread's own mask is untouched
+    assert signal.SIGINT not in signal.pthread_sigmask(signal.SIG_BLOCK, [])
