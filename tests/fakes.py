@@ -98,3 +98,28 @@ def sky_columns(elon_deg, elat_deg) -> dict:
         "glon_deg": eq.galactic.l.deg,
         "glat_deg": eq.galactic.b.deg,
     }
+
+
+def quick_load_model(monkeypatch, cache_dir, record) -> list:
+    """``planner.usability.load_model`` on the quick simulation grid, cached in
+    ``cache_dir`` (a default model in seconds). Returns the list of the calls made, each
+    entered as ``record(instrument, path, cover)`` returns it."""
+    from planner import usability
+
+    real = usability.load_model
+    calls: list = []
+
+    def small(instrument, path=None, settings=None, *, cache_dir=None, progress=None, **cover):
+        calls.append(record(instrument, path, cover))
+        return real(
+            instrument,
+            path,
+            settings or usability.quick_settings(),
+            cache_dir=quick_cache,
+            progress=progress,
+            **cover,
+        )
+
+    quick_cache = cache_dir
+    monkeypatch.setattr(usability, "load_model", small)
+    return calls

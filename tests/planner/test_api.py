@@ -12,6 +12,7 @@ import pytest
 from planner import availability as av
 from planner import usability
 from planner.instrument import Instrument
+from tests.fakes import quick_load_model
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 
@@ -38,21 +39,7 @@ def small_world(tmp_path, monkeypatch):
             "s545_jy": rng.uniform(1, 40, n),
         }
     ).to_parquet(tmp_path / "catalogs" / "calibrators.parquet")
-    real = usability.load_model
-    calls = []
-
-    def small(instrument, path=None, settings=None, *, cache_dir=None, progress=None, **cover):
-        calls.append(path)
-        return real(
-            instrument,
-            path,
-            settings or usability.quick_settings(),
-            cache_dir=tmp_path / "cache",
-            progress=progress,
-            **cover,
-        )
-
-    monkeypatch.setattr(usability, "load_model", small)
+    calls = quick_load_model(monkeypatch, tmp_path / "cache", lambda inst, path, cover: path)
     monkeypatch.chdir(tmp_path)
     return calls
 

@@ -16,7 +16,7 @@ from planner import crossings as cx
 from planner import params, sweep, usability
 from planner.instrument import Instrument
 from planner.scanning import Ecliptic, Sinusoidal
-from tests.fakes import count_calls, sky_columns
+from tests.fakes import count_calls, quick_load_model, sky_columns
 
 DAYS = 30.0
 
@@ -230,22 +230,9 @@ def quick_model(inst, tmp_path_factory):
 @pytest.fixture
 def quick_default_model(monkeypatch, tmp_path):
     """usability.load_model with the quick simulation grid (a model=None default)."""
-    real = usability.load_model
-    calls = []
-
-    def small(instrument, path=None, settings=None, *, cache_dir=None, progress=None, **cover):
-        calls.append((instrument.name, cover))
-        return real(
-            instrument,
-            path,
-            settings or usability.quick_settings(),
-            cache_dir=tmp_path / "cache",
-            progress=progress,
-            **cover,
-        )
-
-    monkeypatch.setattr(usability, "load_model", small)
-    return calls
+    return quick_load_model(
+        monkeypatch, tmp_path / "cache", lambda instrument, path, cover: (instrument.name, cover)
+    )
 
 
 def _evaluate(catalog, strategy, instrument, model, rhos=(0.0,), reqs=(4.4,)):
